@@ -1,0 +1,44 @@
+# pickcell — set-up, demo, tests. `make demo` sets everything up on a fresh machine
+# (Python 3.11, no ROS installed) and runs the main job; `make test` runs every test.
+# Both reuse what is already set up: a second run of the set-up takes seconds.
+
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+export PATH := $(CURDIR)/$(BIN):$(PATH)
+
+PKG_FILES := $(wildcard packages/*/package.xml packages/*/setup.py packages/*/setup.cfg)
+
+.PHONY: setup demo test lint bench clean
+
+setup: $(VENV)/.deps $(VENV)/.packages install/.built
+
+$(VENV)/.deps: requirements.txt
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -r requirements.txt
+	touch $@
+
+$(VENV)/.packages: $(VENV)/.deps $(PKG_FILES)
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation \
+		-e packages/pickcell_core -e packages/pickcell
+	touch $@
+
+install/.built: $(VENV)/.deps $(PKG_FILES)
+	$(BIN)/colcon --log-base log build --symlink-install --base-paths packages \
+		--build-base build --install-base install --event-handlers console_cohesion- summary-
+	touch $@
+
+demo: setup
+	$(BIN)/pickcell episode --policy expert --seed 0 --mode side --save-frames runs/demo
+
+test: setup
+	$(BIN)/python -m pytest
+
+lint: setup
+	$(BIN)/ruff check . && $(BIN)/ruff format --check .
+
+bench: setup
+	$(BIN)/python bench/bench_cell.py
+
+clean:
+	rm -rf $(VENV) build install log runs

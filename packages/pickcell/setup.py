@@ -1,0 +1,23 @@
+"""pickcell: ROS 2 nodes and the command line; an ament_python package that also installs with pip."""
+
+from setuptools import find_packages, setup
+
+PACKAGE = "pickcell"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=False,
+    maintainer="pickcell maintainers",
+    maintainer_email="maintainers@pickcell.dev",
+    description="ROS 2 nodes and command line of the parcel-picking cell.",
+    license="Apache-2.0",
+    python_requires=">=3.11",
+    entry_points={"console_scripts": ["pickcell = pickcell.cli:main"]},
+)

@@ -1,0 +1,1 @@
+"""pickcell_core: the simulated picking cell and its learning, without ROS."""

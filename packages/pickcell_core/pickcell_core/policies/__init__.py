@@ -1,0 +1,1 @@
+"""Pick policies that need no learning (the scripted expert, a random baseline)."""

@@ -1,0 +1,1 @@
+"""The simulated cell: world, robot, camera, parcels, pick primitive."""

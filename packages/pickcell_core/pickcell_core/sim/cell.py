@@ -1,0 +1,142 @@
+"""One picking cell: the world, its wall, camera and pick primitive, and the episode.
+
+The task of the paper: T = 42 pick attempts, each chosen as a pixel of the current
+observation; the score is the number of parcels delivered to the conveyor. Parcels
+that fall stay in the world. A pixel goes to a robot-frame point through the depth at
+that pixel (the frame it was chosen on), then to a side or top pick by mode.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pickcell_core.sim import constants as C
+from pickcell_core.sim.camera import Camera, Frame
+from pickcell_core.sim.primitives import Outcome, PickPrimitive, PickResult
+from pickcell_core.sim.scene import spawn_wall
+from pickcell_core.sim.suction import Suction
+from pickcell_core.sim.world import World
+
+
+def task_reward(result: PickResult) -> float:
+    """f(s, a) = 1 - w * accuracy_error on success, else 0 (w = 2)."""
+    if result.outcome != Outcome.SUCCESS:
+        return 0.0
+    return 1.0 - C.ACCURACY_WEIGHT * result.accuracy_error_m
+
+
+def validate_pixel(pixel: object, size_px: int) -> tuple[int, int]:
+    """(row, col) as ints, or ValueError naming the bad value and the valid range."""
+    valid = f"(row, col) integers in [0, {size_px - 1}]"
+    if isinstance(pixel, np.ndarray):
+        if pixel.shape != (2,):
+            raise ValueError(f"pick pixel must have shape (2,), got shape {pixel.shape}; expected {valid}")
+        pixel = pixel.tolist()
+    if not isinstance(pixel, (tuple, list)) or len(pixel) != 2:
+        raise ValueError(f"pick pixel must be a pair {valid}, got {pixel!r}")
+    out = []
+    for name, v in zip(("row", "col"), pixel, strict=True):
+        if isinstance(v, (float, np.floating)) and math.isnan(v):
+            raise ValueError(f"pick {name} is NaN; expected {valid}")
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+            raise ValueError(f"pick {name} must be an integer, got {v!r} ({type(v).__name__}); expected {valid}")
+        if not 0 <= int(v) < size_px:
+            raise ValueError(f"pick {name} = {int(v)} is outside the image; expected {valid}")
+        out.append(int(v))
+    return out[0], out[1]
+
+
+def validate_mode(mode: object) -> str:
+    """The mode, or ValueError naming the bad value and the valid ones."""
+    if mode not in C.MODES:
+        raise ValueError(f"mode must be one of {C.MODES}, got {mode!r}")
+    return str(mode)
+
+
+@dataclass
+class Attempt:
+    """One pick of an episode, as the summary reports it."""
+
+    pixel: tuple[int, int]
+    point_m: tuple[float, float, float]
+    result: PickResult
+    reward: float
+
+
+@dataclass
+class EpisodeState:
+    """Bookkeeping of the episode in progress."""
+
+    seed: int
+    mode: str
+    attempts: list[Attempt] = field(default_factory=list)
+
+    @property
+    def picked(self) -> int:
+        """Parcels delivered so far."""
+        return sum(a.result.outcome == Outcome.SUCCESS for a in self.attempts)
+
+
+class PickingCell:
+    """A simulated cell that runs 42-attempt episodes of pixel picks."""
+
+    def __init__(self, obs_size_px: int = C.DEFAULT_OBS_SIZE_PX, render_path: str = "fast") -> None:
+        self.world = World()
+        self.camera = Camera(self.world.client_id, obs_size_px, render_path)
+        self.suction = Suction(self.world)
+        self.primitive = PickPrimitive(self.world, self.suction)
+        self.episode: EpisodeState | None = None
+        self.frame: Frame | None = None
+
+    @property
+    def obs_size_px(self) -> int:
+        """Side of the square observation (pixels)."""
+        return self.camera.obs_size_px
+
+    def reset(self, seed: int, mode: str = "side") -> Frame:
+        """Start an episode: a new seeded wall, the arm out of view; returns the first frame."""
+        mode = validate_mode(mode)
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+        self.suction.forget()
+        self.world.rebuild()
+        self.primitive.home()
+        spawn_wall(self.world, np.random.default_rng(int(seed)))
+        self.episode = EpisodeState(int(seed), mode)
+        self.frame = self.camera.capture()
+        return self.frame
+
+    @property
+    def done(self) -> bool:
+        """True once all attempts are spent or no parcel is left."""
+        ep = self._require_episode()
+        return len(ep.attempts) >= C.ATTEMPTS_PER_EPISODE or not self.world.parcels
+
+    def pick(self, pixel: object, on_waypoint=None) -> Attempt:
+        """Attempt the pick at ``pixel`` (row, col) of the current frame, then capture anew."""
+        ep = self._require_episode()
+        row, col = validate_pixel(pixel, self.obs_size_px)
+        if self.done:
+            raise ValueError(f"the episode is over ({len(ep.attempts)} attempts, {len(self.world.parcels)} parcels left): reset first")
+        point = self.frame.xyz_m[row, col].astype(float)
+        result = self.primitive.execute(point, ep.mode, on_waypoint)
+        attempt = Attempt((row, col), tuple(float(v) for v in point), result, task_reward(result))
+        ep.attempts.append(attempt)
+        self.frame = self.camera.capture()
+        return attempt
+
+    def parcel_poses(self) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+        """Privileged: the true pose of every parcel in the world (for the expert)."""
+        return {b: self.world.parcel_pose(b) for b in self.world.parcels}
+
+    def _require_episode(self) -> EpisodeState:
+        if self.episode is None:
+            raise RuntimeError("no episode: call reset(seed, mode) first")
+        return self.episode
+
+    def close(self) -> None:
+        """Release the PyBullet client."""
+        self.world.close()

@@ -1,0 +1,215 @@
+"""The physics world of one cell: a PyBullet client with floor, arm, conveyor, parcels.
+
+The world owns PyBullet and time. Every PyBullet call names this world's client id,
+so several worlds live in one process. Time advances only through ``step``, counted
+in simulation steps, never by the wall clock: a seed gives the same episode anywhere.
+
+Parcels are maximal-coordinate rigid bodies (about 5x cheaper to simulate than
+PyBullet's default multibodies when the wall is awake) and are put to sleep as soon
+as they are at rest, so a step of a resting wall costs microseconds, not milliseconds.
+Their collision boxes are PARCEL_COLUMN_GAP_M narrower in y than they look, so the
+columns do not touch: each column is its own physics island, and touching one parcel
+wakes its column, not the whole wall.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pybullet as pb
+
+from pickcell_core.sim import constants as C
+from pickcell_core.sim.kinematics import TOOL_LINK, link_indices, urdf_path
+
+REST_SPEED_MPS = 0.02
+REST_SPIN_RADPS = 0.1
+REST_CHECK_EVERY_STEPS = 4
+REST_CHECKS_NEEDED = 2
+
+
+class World:
+    """A headless PyBullet world holding the static cell and the arm."""
+
+    def __init__(self) -> None:
+        self.client_id = pb.connect(pb.DIRECT)
+        self.rebuild()
+
+    def rebuild(self) -> None:
+        """Empty the simulation and build the static cell anew, so that an episode never
+        depends on what ran before it (body ids, contact caches, solver warm starts)."""
+        cid = self.client_id
+        pb.resetSimulation(physicsClientId=cid)
+        pb.setGravity(0.0, 0.0, -C.GRAVITY_MPS2, physicsClientId=cid)
+        pb.setTimeStep(C.TIME_STEP_S, physicsClientId=cid)
+        pb.setPhysicsEngineParameter(
+            numSolverIterations=C.SOLVER_ITERATIONS,
+            deterministicOverlappingPairs=1,
+            contactBreakingThreshold=C.CONTACT_BREAKING_M,
+            physicsClientId=cid,
+        )
+        plane = pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=cid)
+        # The floor is drawn as 1 m tiles: TinyRenderer interpolates depth poorly over
+        # triangles many metres long, and the two render paths would disagree on it.
+        tiles = [(x + 0.5, y + 0.5, -0.001) for x in range(-2, 5) for y in range(-4, 4)]
+        plane_vis = pb.createVisualShapeArray(
+            [pb.GEOM_BOX] * len(tiles),
+            halfExtents=[[0.5, 0.5, 0.001]] * len(tiles),
+            visualFramePositions=tiles,
+            physicsClientId=cid,
+        )
+        self.floor_id = pb.createMultiBody(0.0, plane, plane_vis, physicsClientId=cid)
+        pb.changeVisualShape(self.floor_id, -1, rgbaColor=[0.55, 0.55, 0.55, 1.0], physicsClientId=cid)
+        belt = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=C.CONVEYOR_HALF_EXTENTS_M, physicsClientId=cid)
+        belt_vis = pb.createVisualShape(
+            pb.GEOM_BOX, halfExtents=C.CONVEYOR_HALF_EXTENTS_M, rgbaColor=[0.2, 0.25, 0.3, 1.0], physicsClientId=cid
+        )
+        self.conveyor_id = pb.createMultiBody(0.0, belt, belt_vis, C.CONVEYOR_CENTER_M, physicsClientId=cid)
+        self.robot_id = pb.loadURDF(urdf_path(), useFixedBase=True, physicsClientId=cid)
+        self.arm_joints, links = link_indices(self.robot_id, cid)
+        self.tool_link = links[TOOL_LINK]
+        self.cup_link = links["suction_cup"]
+        self.reset_joints(C.REST_JOINTS_RAD)
+        half = C.PARCEL_EDGE_M / 2
+        collision_half = [half, half - C.PARCEL_COLUMN_GAP_M / 2, half]
+        self._parcel_shape = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=collision_half, physicsClientId=cid)
+        self.parcels: list[int] = []
+        self.held_parcel: int | None = None  # set through begin_hold / end_hold
+        self.sim_steps = 0
+        self._resting_checks = 0
+        self._maybe_moving = False
+
+    # --- time --------------------------------------------------------------------------
+    def step(self, n: int = 1) -> None:
+        """Advance physics by ``n`` steps; put the parcels to sleep once they are at rest."""
+        for _ in range(n):
+            pb.stepSimulation(physicsClientId=self.client_id)
+            self.sim_steps += 1
+            if self._maybe_moving and self.sim_steps % REST_CHECK_EVERY_STEPS == 0:
+                self._sleep_if_at_rest()
+
+    def wake_parcels(self) -> None:
+        """Wake every parcel (a removed support does not wake what rests on it)."""
+        self._set_activation(pb.ACTIVATION_STATE_WAKE_UP)
+        self.mark_moving()
+
+    def _set_activation(self, state: int) -> None:
+        for body in self.parcels:
+            if body != self.held_parcel:
+                pb.changeDynamics(body, -1, activationState=state, physicsClientId=self.client_id)
+
+    def begin_hold(self, parcel: int) -> None:
+        """The cup took ``parcel``."""
+        self.held_parcel = parcel
+        self.mark_moving()
+
+    def end_hold(self) -> None:
+        """The cup let go."""
+        self.held_parcel = None
+        self.mark_moving()
+
+    def _touches_parcels(self, body: int) -> bool:
+        return any(self.is_parcel(p[2]) for p in pb.getContactPoints(bodyA=body, physicsClientId=self.client_id))
+
+    def mark_moving(self) -> None:
+        """Something touched the parcels: watch them until they are at rest again."""
+        self._maybe_moving = True
+        self._resting_checks = 0
+
+    def settle(self, max_steps: int) -> bool:
+        """Step until every parcel is at rest (and asleep) or ``max_steps`` are spent."""
+        start = self.sim_steps
+        while self._maybe_moving and self.sim_steps - start < max_steps:
+            self.step()
+        return not self._maybe_moving
+
+    def _sleep_if_at_rest(self) -> None:
+        held = self.held_parcel
+        if held is not None and self._touches_parcels(held):
+            self._resting_checks = 0
+            return
+        for body in self.parcels:
+            if body == held:
+                continue
+            lin, ang = pb.getBaseVelocity(body, physicsClientId=self.client_id)
+            if np.dot(lin, lin) > REST_SPEED_MPS**2 or np.dot(ang, ang) > REST_SPIN_RADPS**2:
+                self._resting_checks = 0
+                return
+        self._resting_checks += 1
+        if self._resting_checks >= REST_CHECKS_NEEDED:
+            self._set_activation(pb.ACTIVATION_STATE_SLEEP)
+            self._maybe_moving = False
+
+    # --- parcels -----------------------------------------------------------------------
+    def add_parcel(self, position_m: np.ndarray, rgba: tuple[float, float, float, float]) -> int:
+        """Add one parcel cube (sleeping allowed) and return its body id."""
+        cid = self.client_id
+        half = [C.PARCEL_EDGE_M / 2] * 3
+        vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=half, rgbaColor=rgba, physicsClientId=cid)
+        body = pb.createMultiBody(C.PARCEL_MASS_KG, self._parcel_shape, vis, position_m, useMaximalCoordinates=True, physicsClientId=cid)
+        pb.changeDynamics(body, -1, lateralFriction=0.6, activationState=pb.ACTIVATION_STATE_ENABLE_SLEEPING, physicsClientId=cid)
+        self.parcels.append(body)
+        self.mark_moving()
+        return body
+
+    def remove_parcel(self, body: int) -> None:
+        """Take a parcel out of the world (the conveyor carried it away)."""
+        pb.removeBody(body, physicsClientId=self.client_id)
+        self.parcels.remove(body)
+
+    def clear_parcels(self) -> None:
+        """Remove every parcel."""
+        for body in list(self.parcels):
+            self.remove_parcel(body)
+
+    def is_parcel(self, body: int) -> bool:
+        """True if ``body`` is a parcel of this world."""
+        return body in self.parcels
+
+    def parcel_pose(self, body: int) -> tuple[np.ndarray, np.ndarray]:
+        """(position_m, 3x3 rotation) of a parcel."""
+        pos, quat = pb.getBasePositionAndOrientation(body, physicsClientId=self.client_id)
+        return np.array(pos), np.array(pb.getMatrixFromQuaternion(quat)).reshape(3, 3)
+
+    # --- robot -------------------------------------------------------------------------
+    def joint_positions(self) -> np.ndarray:
+        """Current arm joint angles (rad)."""
+        states = pb.getJointStates(self.robot_id, self.arm_joints, physicsClientId=self.client_id)
+        return np.array([s[0] for s in states])
+
+    def reset_joints(self, joints_rad: np.ndarray) -> None:
+        """Teleport the arm to ``joints_rad`` at rest and hold it there."""
+        for j, q in zip(self.arm_joints, joints_rad, strict=True):
+            pb.resetJointState(self.robot_id, j, q, 0.0, physicsClientId=self.client_id)
+        self.command_joints(joints_rad)
+
+    def command_joints(self, joints_rad: np.ndarray) -> None:
+        """Set the joint position (PD) targets."""
+        pb.setJointMotorControlArray(
+            self.robot_id,
+            self.arm_joints,
+            pb.POSITION_CONTROL,
+            targetPositions=list(joints_rad),
+            forces=C.JOINT_MAX_FORCE_NM,
+            positionGains=[0.3] * 6,
+            velocityGains=[1.0] * 6,
+            physicsClientId=self.client_id,
+        )
+
+    def tool_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """(position_m, 3x3 rotation) of the suction tip in the simulation now."""
+        state = pb.getLinkState(self.robot_id, self.tool_link, computeForwardKinematics=True, physicsClientId=self.client_id)
+        return np.array(state[4]), np.array(pb.getMatrixFromQuaternion(state[5])).reshape(3, 3)
+
+    def cup_contacts(self) -> list[int]:
+        """Body ids the suction cup touches now."""
+        points = pb.getContactPoints(bodyA=self.robot_id, linkIndexA=self.cup_link, physicsClientId=self.client_id)
+        return sorted({p[2] for p in points})
+
+    def body_contacts(self, body: int) -> list[int]:
+        """Body ids that ``body`` touches now."""
+        return sorted({p[2] for p in pb.getContactPoints(bodyA=body, physicsClientId=self.client_id)})
+
+    def close(self) -> None:
+        """Disconnect the PyBullet client."""
+        if self.client_id >= 0:
+            pb.disconnect(physicsClientId=self.client_id)
+            self.client_id = -1

@@ -1,0 +1,74 @@
+"""Pick primitive on a real PyBullet world: side and top picks, refusals, outcomes."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pickcell_core.sim import constants as C
+from pickcell_core.sim.primitives import Outcome, in_workspace, pick_type_for
+
+
+def _joints_home(cell) -> bool:
+    return np.allclose(cell.world.joint_positions(), cell.primitive.q_out_of_camera, atol=0.01)
+
+
+def _robot_in_view(cell) -> bool:
+    return bool((cell.camera.capture().segmentation == cell.world.robot_id).any())
+
+
+def test_single_parcel_side_pick_succeeds(lone_parcel_cell):
+    cell, body = lone_parcel_cell
+    centre, _ = cell.world.parcel_pose(body)
+    point = np.array([centre[0] - C.PARCEL_EDGE_M / 2, centre[1], 0.17])
+    result = cell.primitive.execute(point, "side")
+    assert result.outcome == Outcome.SUCCESS and result.pick_type == "side"
+    assert result.parcel_id == body and body not in cell.world.parcels  # delivered, carried away
+    assert result.accuracy_error_m < 0.06
+    assert _joints_home(cell) and not _robot_in_view(cell)
+
+
+def test_single_parcel_top_pick_succeeds(lone_parcel_cell):
+    cell, body = lone_parcel_cell
+    centre, _ = cell.world.parcel_pose(body)
+    point = centre + np.array([0.0, 0.0, C.PARCEL_EDGE_M / 2])
+    result = cell.primitive.execute(point, "side_top")
+    assert result.outcome == Outcome.SUCCESS and result.pick_type == "top"
+    assert result.accuracy_error_m < 0.01
+    assert _joints_home(cell) and not _robot_in_view(cell)
+
+
+def test_out_of_workspace_is_refused_before_any_motion(cell):
+    steps, joints = cell.world.sim_steps, cell.world.joint_positions()
+    for point in ([0.3, 0.0, 1.0], [1.8, 1.2, 1.0], [1.8, 0.0, 0.05], [np.nan, 0.0, 1.0]):
+        result = cell.primitive.execute(np.array(point), "side")
+        assert result.outcome == Outcome.OUT_OF_WORKSPACE and result.sim_steps == 0
+    assert cell.world.sim_steps == steps and np.array_equal(cell.world.joint_positions(), joints)
+
+
+def test_pick_in_empty_space_ends_without_contact(lone_parcel_cell):
+    cell, _ = lone_parcel_cell
+    result = cell.primitive.execute(np.array([1.9, -0.6, 1.2]), "side")
+    assert result.outcome == Outcome.NO_CONTACT and result.parcel_id == -1
+    assert _joints_home(cell)
+
+
+def test_unreachable_point_is_refused_before_motion(cell):
+    steps = cell.world.sim_steps
+    result = cell.primitive.execute(np.array([2.5, 1.0, 2.5]), "side")  # a workspace corner out of reach
+    assert result.outcome == Outcome.UNREACHABLE and result.sim_steps == 0 and cell.world.sim_steps == steps
+
+
+def test_pick_type_by_mode():
+    assert pick_type_for(0.3, "side") == "side"
+    assert pick_type_for(0.3, "side_top") == "top"
+    assert pick_type_for(0.5, "side_top") == "top"  # the second row's top face
+    assert pick_type_for(0.62, "side_top") == "side"
+    assert in_workspace([1.0, 0.0, 1.0]) and not in_workspace([1.0, 0.0, 0.1])
+
+
+def test_waypoints_are_reported_in_order(lone_parcel_cell):
+    cell, body = lone_parcel_cell
+    centre, _ = cell.world.parcel_pose(body)
+    names = []
+    cell.primitive.execute(np.array([centre[0] - C.PARCEL_EDGE_M / 2, centre[1], 0.17]), "side", names.append)
+    assert names == ["pre_pick", "approach", "grip", "post_pick", "lift", "turn", "drop", "descent", "release", "out_of_camera"]
