@@ -72,3 +72,43 @@ def test_waypoints_are_reported_in_order(lone_parcel_cell):
     names = []
     cell.primitive.execute(np.array([centre[0] - C.PARCEL_EDGE_M / 2, centre[1], 0.17]), "side", names.append)
     assert names == ["pre_pick", "approach", "grip", "post_pick", "lift", "turn", "drop", "descent", "release", "out_of_camera"]
+
+
+def _parcels_at_rest(cell) -> bool:
+    import pybullet as pb
+
+    speeds = [np.linalg.norm(pb.getBaseVelocity(b, physicsClientId=cell.world.client_id)[0]) for b in cell.world.parcels]
+    return max(speeds) < 0.05
+
+
+def test_wrong_pick_brings_the_stack_down_and_leaves_a_consistent_world(cell):
+    column = {b: p for b, (p, _) in cell.parcel_poses().items() if abs(p[1] - 0.08) < 0.05}
+    bottom = min(column, key=lambda b: column[b][2])
+    centre = column[bottom]
+    result = cell.primitive.execute(np.array([centre[0] - C.PARCEL_EDGE_M / 2, centre[1], 0.17]), "side")
+    assert result.parcel_id == bottom
+    # nothing floats: every parcel that stood on it came down by (at least) one row
+    for body, before in column.items():
+        if body != bottom and body in cell.world.parcels:
+            assert cell.world.parcel_pose(body)[0][2] < before[2] - 0.2, body
+    assert _joints_home(cell) and not _robot_in_view(cell) and _parcels_at_rest(cell)
+
+
+def test_spent_step_budget_ends_in_timeout_and_the_arm_comes_home(lone_parcel_cell, monkeypatch):
+    from pickcell_core.sim import primitives
+
+    cell, body = lone_parcel_cell
+    monkeypatch.setattr(primitives, "HOLD_BUDGET_STEPS", 0)
+    centre, _ = cell.world.parcel_pose(body)
+    result = cell.primitive.execute(np.array([centre[0] - C.PARCEL_EDGE_M / 2, centre[1], 0.17]), "side")
+    assert result.outcome == Outcome.TIMEOUT
+    assert cell.world.held_parcel is None and _joints_home(cell) and not _robot_in_view(cell)
+
+
+def test_weak_suction_drops_the_parcel(lone_parcel_cell, monkeypatch):
+    cell, body = lone_parcel_cell
+    monkeypatch.setattr(C, "SUCTION_MAX_FORCE_N", 2.0)  # cannot hold a 3 kg parcel
+    centre, _ = cell.world.parcel_pose(body)
+    result = cell.primitive.execute(np.array([centre[0] - C.PARCEL_EDGE_M / 2, centre[1], 0.17]), "side")
+    assert result.outcome == Outcome.DROPPED and body in cell.world.parcels  # it stays in the world
+    assert cell.world.held_parcel is None and _joints_home(cell) and _parcels_at_rest(cell)

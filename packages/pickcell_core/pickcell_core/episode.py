@@ -59,7 +59,7 @@ def summarise(cell: PickingCell, wall_s: float, sim_steps: int) -> dict:
 
 def run_episode(cell: PickingCell, policy: str, seed: int, mode: str, on_frame: Callable | None = None) -> dict:
     """Reset ``cell`` with ``seed``/``mode``, run the episode with ``policy``, summarise it."""
-    start_s, start_steps = time.perf_counter(), cell.world.sim_steps
+    start_s = time.perf_counter()
     cell.reset(seed, mode)
     act = make_policy(policy, cell, mode, seed)
     if on_frame:
@@ -68,4 +68,4 @@ def run_episode(cell: PickingCell, policy: str, seed: int, mode: str, on_frame: 
         cell.pick(act())
         if on_frame:
             on_frame(cell.frame)
-    return summarise(cell, time.perf_counter() - start_s, cell.world.sim_steps - start_steps)
+    return summarise(cell, time.perf_counter() - start_s, cell.world.sim_steps)  # counted from the reset

@@ -181,6 +181,11 @@ class Camera:
         self._proj_obs = self.intrinsics.gl_projection(C.DEPTH_NEAR_M, C.DEPTH_FAR_M)
         self._proj_full = FULL_INTRINSICS.gl_projection(C.DEPTH_NEAR_M, C.DEPTH_FAR_M)
 
+    @property
+    def gl_projection_full(self) -> list[float]:
+        """GL projection of the full 720x1280 frame."""
+        return self._proj_full
+
     def _render(self, width_px: int, height_px: int, projection: list[float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         _, _, rgba, zbuf, seg = pb.getCameraImage(
             width_px,

@@ -26,6 +26,21 @@ REST_CHECK_EVERY_STEPS = 4
 REST_CHECKS_NEEDED = 2
 
 
+def _floor_grid(x_m: range, y_m: range) -> tuple[list[list[float]], list[int]]:
+    """Vertices and triangle indices of a flat grid of 1 m squares at z = 0."""
+    nx = len(x_m)
+    vertices = [[float(x), float(y), 0.0] for y in y_m for x in x_m]
+    indices = []
+    for j in range(len(y_m) - 1):
+        for i in range(nx - 1):
+            a = j * nx + i
+            indices += [a, a + 1, a + nx + 1, a, a + nx + 1, a + nx]
+    return vertices, indices
+
+
+FLOOR_VERTICES, FLOOR_INDICES = _floor_grid(range(-3, 7), range(-5, 6))
+
+
 class World:
     """A headless PyBullet world holding the static cell and the arm."""
 
@@ -47,17 +62,12 @@ class World:
             physicsClientId=cid,
         )
         plane = pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=cid)
-        # The floor is drawn as 1 m tiles: TinyRenderer interpolates depth poorly over
-        # triangles many metres long, and the two render paths would disagree on it.
-        tiles = [(x + 0.5, y + 0.5, -0.001) for x in range(-2, 5) for y in range(-4, 4)]
-        plane_vis = pb.createVisualShapeArray(
-            [pb.GEOM_BOX] * len(tiles),
-            halfExtents=[[0.5, 0.5, 0.001]] * len(tiles),
-            visualFramePositions=tiles,
-            physicsClientId=cid,
+        # The floor is drawn as a mesh of 1 m squares: TinyRenderer interpolates depth
+        # poorly over triangles many metres long, and the two render paths would disagree.
+        plane_vis = pb.createVisualShape(
+            pb.GEOM_MESH, vertices=FLOOR_VERTICES, indices=FLOOR_INDICES, rgbaColor=[0.55, 0.55, 0.55, 1.0], physicsClientId=cid
         )
         self.floor_id = pb.createMultiBody(0.0, plane, plane_vis, physicsClientId=cid)
-        pb.changeVisualShape(self.floor_id, -1, rgbaColor=[0.55, 0.55, 0.55, 1.0], physicsClientId=cid)
         belt = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=C.CONVEYOR_HALF_EXTENTS_M, physicsClientId=cid)
         belt_vis = pb.createVisualShape(
             pb.GEOM_BOX, halfExtents=C.CONVEYOR_HALF_EXTENTS_M, rgbaColor=[0.2, 0.25, 0.3, 1.0], physicsClientId=cid
@@ -73,7 +83,7 @@ class World:
         self._parcel_shape = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=collision_half, physicsClientId=cid)
         self.parcels: list[int] = []
         self.held_parcel: int | None = None  # set through begin_hold / end_hold
-        self.sim_steps = 0
+        self.sim_steps = 0  # since the last rebuild, i.e. since the episode's reset
         self._resting_checks = 0
         self._maybe_moving = False
 
