@@ -50,10 +50,6 @@ class Intrinsics:
             width_px=size_px,
         )
 
-    def matrix(self) -> np.ndarray:
-        """The 3x3 camera matrix K (as in sensor_msgs/CameraInfo.k)."""
-        return np.array([[self.fx_px, 0.0, self.cx_px], [0.0, self.fy_px, self.cy_px], [0.0, 0.0, 1.0]])
-
     def gl_projection(self, near_m: float, far_m: float) -> list[float]:
         """OpenGL projection matrix (column-major, as PyBullet takes it) for these intrinsics."""
         w, h = self.width_px, self.height_px

@@ -19,11 +19,9 @@ CONTACT_BREAKING_M = 0.003
 # --- robot (KR 70 R2100 class, our own URDF in assets/kr70.urdf) ---------------------
 JOINT_LOWER_RAD = (-3.2289, -3.0543, -2.0943, -3.1416, -2.1817, -6.109)
 JOINT_UPPER_RAD = (3.2289, 1.0472, 2.8798, 3.1416, 2.1817, 6.109)
-# The design notes' home vector. Its A5 entry (pi) lies outside A5's range (+-2.1817),
-# so it is kept for reference only; the robot starts at REST_JOINTS_RAD (see below).
-HOME_JOINTS_RAD = (math.pi / 2, 0.0, 0.0, 0.0, math.pi, 0.0)
 # The out-of-camera pose in joints (elbow up, tool down; KUKA convention: A2 = -90 deg
-# is the upper arm upright). The arm starts every episode here.
+# is the upper arm upright). The arm starts every episode here: the design notes' home
+# vector (pi/2, 0, 0, 0, pi, 0) puts A5 at pi, outside A5's range of +-2.1817.
 REST_JOINTS_RAD = (-1.2341, -1.0435, 2.1912, 0.0, 0.4231, -1.2341)
 JOINT_MAX_SPEED_RADPS = (3.0, 3.0, 3.0, 5.0, 5.0, 6.0)
 JOINT_MAX_FORCE_NM = (20000.0, 20000.0, 15000.0, 3000.0, 3000.0, 2000.0)

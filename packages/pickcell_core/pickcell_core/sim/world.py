@@ -96,16 +96,6 @@ class World:
             if self._maybe_moving and self.sim_steps % REST_CHECK_EVERY_STEPS == 0:
                 self._sleep_if_at_rest()
 
-    def wake_parcels(self) -> None:
-        """Wake every parcel (a removed support does not wake what rests on it)."""
-        self._set_activation(pb.ACTIVATION_STATE_WAKE_UP)
-        self.mark_moving()
-
-    def _set_activation(self, state: int) -> None:
-        for body in self.parcels:
-            if body != self.held_parcel:
-                pb.changeDynamics(body, -1, activationState=state, physicsClientId=self.client_id)
-
     def begin_hold(self, parcel: int) -> None:
         """The cup took ``parcel``."""
         self.held_parcel = parcel
@@ -145,7 +135,9 @@ class World:
                 return
         self._resting_checks += 1
         if self._resting_checks >= REST_CHECKS_NEEDED:
-            self._set_activation(pb.ACTIVATION_STATE_SLEEP)
+            for body in self.parcels:
+                if body != held:
+                    pb.changeDynamics(body, -1, activationState=pb.ACTIVATION_STATE_SLEEP, physicsClientId=self.client_id)
             self._maybe_moving = False
 
     # --- parcels -----------------------------------------------------------------------
