@@ -2,20 +2,25 @@
 # (Python 3.11, no ROS installed) and runs the main job; `make test` runs every test.
 # Both reuse what is already set up: a second run of the set-up takes seconds.
 
-PYTHON ?= python3
+PYTHON ?= python3.11
 VENV := .venv
 BIN := $(VENV)/bin
 export PATH := $(CURDIR)/$(BIN):$(PATH)
 
 PKG_FILES := $(wildcard packages/*/package.xml packages/*/setup.py packages/*/setup.cfg)
+IFACE_FILES := $(wildcard msgs_schema/*/package.xml msgs_schema/*/CMakeLists.txt msgs_schema/*/msg/* msgs_schema/*/srv/* msgs_schema/*/action/*)
+# what `source install/setup.bash` would give colcon's CMake builds, from the venv
+COLCON_ENV := AMENT_PREFIX_PATH=$(CURDIR)/$(VENV) CMAKE_PREFIX_PATH=$(CURDIR)/$(VENV)
 
 .PHONY: setup demo test lint bench clean
 
 setup: $(VENV)/.deps $(VENV)/.packages install/.built
 
 $(VENV)/.deps: requirements.txt
+	@$(PYTHON) -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))' || { echo "pickcell needs Python 3.11 (PYTHON=$(PYTHON))"; exit 1; }
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check -r requirements.txt
+	$(BIN)/python tools/relocate_ros_cmake.py
 	touch $@
 
 $(VENV)/.packages: $(VENV)/.deps $(PKG_FILES)
@@ -23,9 +28,11 @@ $(VENV)/.packages: $(VENV)/.deps $(PKG_FILES)
 		-e packages/pickcell_core -e packages/pickcell
 	touch $@
 
-install/.built: $(VENV)/.deps $(PKG_FILES)
-	$(BIN)/colcon --log-base log build --symlink-install --base-paths packages \
-		--build-base build --install-base install --event-handlers console_cohesion- summary-
+install/.built: $(VENV)/.deps $(PKG_FILES) $(IFACE_FILES)
+	$(COLCON_ENV) $(BIN)/colcon --log-base log build --symlink-install --base-paths packages msgs_schema \
+		--build-base build --install-base install --event-handlers console_cohesion- summary- \
+		--cmake-args -DPython3_EXECUTABLE=$(CURDIR)/$(BIN)/python -DBUILD_TESTING=OFF
+	$(BIN)/python tools/link_workspace.py install
 	touch $@
 
 demo: setup

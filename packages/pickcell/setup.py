@@ -19,5 +19,13 @@ setup(
     description="ROS 2 nodes and command line of the parcel-picking cell.",
     license="Apache-2.0",
     python_requires=">=3.11",
-    entry_points={"console_scripts": ["pickcell = pickcell.cli:main"]},
+    entry_points={
+        "console_scripts": [
+            "pickcell = pickcell.cli:main",
+            "camera = pickcell.camera_node:main",
+            "executor = pickcell.executor_node:main",
+            "expert = pickcell.expert_node:main",
+            "reward = pickcell.reward_node:main",
+        ]
+    },
 )

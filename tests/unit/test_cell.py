@@ -69,3 +69,23 @@ def test_different_seeds_give_different_walls():
     b = c.reset(2, "side").rgb.copy()
     c.close()
     assert not np.array_equal(a, b)
+
+
+def test_out_of_workspace_pixel_is_refused_before_any_motion(cell):
+    steps, joints = cell.world.sim_steps, cell.world.joint_positions()
+    attempt = cell.pick((0, 0))  # background: the sky, 6 m away
+    assert attempt.result.outcome.value == "out_of_workspace" and attempt.result.sim_steps == 0
+    assert cell.world.sim_steps == steps and np.array_equal(cell.world.joint_positions(), joints)
+    assert len(cell.episode.attempts) == 1  # it counts as an attempt
+
+
+def test_unknown_mode_leaves_the_episode_untouched(cell):
+    steps, frame = cell.world.sim_steps, cell.frame.rgb.copy()
+    with pytest.raises(ValueError):
+        cell.reset(0, "top")
+    assert cell.world.sim_steps == steps and np.array_equal(cell.frame.rgb, frame) and cell.episode.mode == "side"
+
+
+def test_nan_is_named_whichever_coordinate_it_is(cell):
+    with pytest.raises(ValueError, match="col is NaN"):
+        cell.pick(np.array([1.0, np.nan]))

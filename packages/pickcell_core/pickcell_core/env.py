@@ -44,12 +44,17 @@ class PickingEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict, dict]:
         """New episode. ``options={"mode": "side" | "side_top"}`` picks the mode."""
-        super().reset(seed=seed)
-        options = dict(options or {})
+        if options is not None and not isinstance(options, dict):
+            raise ValueError(f"options must be a dict such as {{'mode': 'side'}}, got {options!r}")
+        options = options or {}
         unknown = set(options) - {"mode"}
         if unknown:
             raise ValueError(f"unknown reset option(s) {sorted(unknown)}; valid: ['mode']")
-        self.mode = validate_mode(options.get("mode", self.mode))
+        mode = validate_mode(options.get("mode", self.mode))
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0):
+            raise ValueError(f"seed must be a non-negative integer or None, got {seed!r}")
+        super().reset(seed=seed)
+        self.mode = mode
         episode_seed = seed if seed is not None else int(self.np_random.integers(2**31 - 1))
         frame = self.cell.reset(episode_seed, self.mode)
         return self._obs(frame), {

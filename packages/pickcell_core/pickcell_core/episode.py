@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -10,7 +11,7 @@ import numpy as np
 
 from pickcell_core.policies.expert import ScriptedExpert
 from pickcell_core.sim.cell import PickingCell
-from pickcell_core.sim.primitives import Outcome
+from pickcell_core.sim.primitives import Outcome, PickResult
 
 POLICIES = ("expert", "random")
 
@@ -22,6 +23,8 @@ def make_policy(name: str, cell: PickingCell, mode: str, seed: int) -> Callable[
 
         def act() -> tuple[int, int]:
             pixel = expert.act(cell.frame, cell.parcel_poses())
+            # Nothing pickable in view: spend the attempt on the top-left pixel, which is
+            # background (out of the workspace), as a policy without a choice would.
             return pixel if pixel is not None else (0, 0)
 
         return act
@@ -31,30 +34,44 @@ def make_policy(name: str, cell: PickingCell, mode: str, seed: int) -> Callable[
     raise ValueError(f"policy must be one of {POLICIES}, got {name!r}")
 
 
-def summarise(cell: PickingCell, wall_s: float, sim_steps: int) -> dict:
-    """The episode summary printed by ``pickcell episode --json``."""
-    ep = cell.episode
-    counts = Counter(a.result.outcome.value for a in ep.attempts)
+def attempt_record(pixel: tuple[int, int], result: PickResult, reward: float) -> dict:
+    """One attempt as the episode summary lists it."""
     return {
-        "seed": ep.seed,
-        "mode": ep.mode,
-        "obs_size": cell.obs_size_px,
-        "render_path": cell.camera.render_path,
-        "picked": ep.picked,
-        "attempts": len(ep.attempts),
-        "parcels_left": len(cell.world.parcels),
+        "pixel": list(pixel),
+        "outcome": result.outcome.value,
+        "pick_type": result.pick_type,
+        "accuracy_error_m": None if math.isnan(result.accuracy_error_m) else round(result.accuracy_error_m, 5),
+        "parcel_id": result.parcel_id,
+        "reward": round(reward, 6),
+        "sim_steps": result.sim_steps,
+    }
+
+
+def summary(episode: dict, per_attempt: list[dict], parcels_left: int, wall_s: float, sim_steps: int) -> dict:
+    """The episode summary printed by ``pickcell episode --json`` and ``pickcell up --json``.
+
+    ``episode`` holds seed, mode, obs_size and render_path."""
+    counts = Counter(a["outcome"] for a in per_attempt)
+    return {
+        **episode,
+        "picked": counts.get(Outcome.SUCCESS.value, 0),
+        "attempts": len(per_attempt),
+        "parcels_left": parcels_left,
         "outcomes": {o.value: counts.get(o.value, 0) for o in Outcome},
-        "return": round(sum(a.reward for a in ep.attempts), 6),
+        "return": round(sum(a["reward"] for a in per_attempt), 6),
         "wall_s": round(wall_s, 4),
         "sim_steps": sim_steps,
-        "sim_steps_per_pick": round(sim_steps / max(1, len(ep.attempts)), 1),
-        "per_attempt": [
-            {"pixel": list(a.pixel), "outcome": a.result.outcome.value, "pick_type": a.result.pick_type,
-             "accuracy_error_m": None if np.isnan(a.result.accuracy_error_m) else round(a.result.accuracy_error_m, 5),
-             "parcel_id": a.result.parcel_id, "reward": round(a.reward, 6), "sim_steps": a.result.sim_steps}
-            for a in ep.attempts
-        ],
-    }  # fmt: skip
+        "sim_steps_per_pick": round(sim_steps / max(1, len(per_attempt)), 1),
+        "per_attempt": per_attempt,
+    }
+
+
+def summarise(cell: PickingCell, wall_s: float) -> dict:
+    """Summary of the cell's current episode."""
+    ep = cell.episode
+    info = {"seed": ep.seed, "mode": ep.mode, "obs_size": cell.obs_size_px, "render_path": cell.camera.render_path}
+    records = [attempt_record(a.pixel, a.result, a.reward) for a in ep.attempts]
+    return summary(info, records, len(cell.world.parcels), wall_s, cell.world.sim_steps)  # steps counted from the reset
 
 
 def run_episode(cell: PickingCell, policy: str, seed: int, mode: str, on_frame: Callable | None = None) -> dict:
@@ -68,4 +85,4 @@ def run_episode(cell: PickingCell, policy: str, seed: int, mode: str, on_frame: 
         cell.pick(act())
         if on_frame:
             on_frame(cell.frame)
-    return summarise(cell, time.perf_counter() - start_s, cell.world.sim_steps)  # counted from the reset
+    return summarise(cell, time.perf_counter() - start_s)

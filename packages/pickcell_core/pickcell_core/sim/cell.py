@@ -21,11 +21,11 @@ from pickcell_core.sim.suction import Suction
 from pickcell_core.sim.world import World
 
 
-def task_reward(result: PickResult) -> float:
+def task_reward(success: bool, accuracy_error_m: float) -> float:
     """f(s, a) = 1 - w * accuracy_error on success, else 0 (w = 2)."""
-    if result.outcome != Outcome.SUCCESS:
+    if not success or not math.isfinite(accuracy_error_m):
         return 0.0
-    return 1.0 - C.ACCURACY_WEIGHT * result.accuracy_error_m
+    return 1.0 - C.ACCURACY_WEIGHT * accuracy_error_m
 
 
 def validate_pixel(pixel: object, size_px: int) -> tuple[int, int]:
@@ -37,10 +37,11 @@ def validate_pixel(pixel: object, size_px: int) -> tuple[int, int]:
         pixel = pixel.tolist()
     if not isinstance(pixel, (tuple, list)) or len(pixel) != 2:
         raise ValueError(f"pick pixel must be a pair {valid}, got {pixel!r}")
-    out = []
     for name, v in zip(("row", "col"), pixel, strict=True):
         if isinstance(v, (float, np.floating)) and math.isnan(v):
             raise ValueError(f"pick {name} is NaN; expected {valid}")
+    out = []
+    for name, v in zip(("row", "col"), pixel, strict=True):
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
             raise ValueError(f"pick {name} must be an integer, got {v!r} ({type(v).__name__}); expected {valid}")
         if not 0 <= int(v) < size_px:
@@ -83,8 +84,8 @@ class EpisodeState:
 class PickingCell:
     """A simulated cell that runs 42-attempt episodes of pixel picks."""
 
-    def __init__(self, obs_size_px: int = C.DEFAULT_OBS_SIZE_PX, render_path: str = "fast") -> None:
-        self.world = World()
+    def __init__(self, obs_size_px: int = C.DEFAULT_OBS_SIZE_PX, render_path: str = "fast", shared_memory_key: int | None = None) -> None:
+        self.world = World(shared_memory_key)
         self.camera = Camera(self.world.client_id, obs_size_px, render_path)
         self.suction = Suction(self.world)
         self.primitive = PickPrimitive(self.world, self.suction)
@@ -96,8 +97,9 @@ class PickingCell:
         """Side of the square observation (pixels)."""
         return self.camera.obs_size_px
 
-    def reset(self, seed: int, mode: str = "side") -> Frame:
-        """Start an episode: a new seeded wall, the arm out of view; returns the first frame."""
+    def reset(self, seed: int, mode: str = "side", capture: bool = True) -> Frame | None:
+        """Start an episode: a new seeded wall, the arm out of view; returns the first frame
+        (``capture=False``: the frames come from elsewhere, e.g. the camera node)."""
         mode = validate_mode(mode)
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
             raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
@@ -106,7 +108,7 @@ class PickingCell:
         self.primitive.home()
         spawn_wall(self.world, np.random.default_rng(int(seed)))
         self.episode = EpisodeState(int(seed), mode)
-        self.frame = self.camera.capture()
+        self.frame = self.camera.capture() if capture else None
         return self.frame
 
     @property
@@ -115,17 +117,24 @@ class PickingCell:
         ep = self._require_episode()
         return len(ep.attempts) >= C.ATTEMPTS_PER_EPISODE or not self.world.parcels
 
-    def pick(self, pixel: object, on_waypoint=None) -> Attempt:
-        """Attempt the pick at ``pixel`` (row, col) of the current frame, then capture anew."""
+    def pick(self, pixel: object, on_waypoint=None, xyz_m: np.ndarray | None = None) -> Attempt:
+        """Attempt the pick at ``pixel`` (row, col). The point comes from ``xyz_m``, the
+        robot-frame points of the frame the pixel was chosen on (default: the cell's own
+        current frame, which is then captured anew)."""
         ep = self._require_episode()
         row, col = validate_pixel(pixel, self.obs_size_px)
         if self.done:
             raise ValueError(f"the episode is over ({len(ep.attempts)} attempts, {len(self.world.parcels)} parcels left): reset first")
-        point = self.frame.xyz_m[row, col].astype(float)
+        own_frame = xyz_m is None
+        if own_frame and self.frame is None:
+            raise RuntimeError("no frame to pick on: reset with capture, or pass xyz_m")
+        point = (self.frame.xyz_m if own_frame else xyz_m)[row, col].astype(float)
         result = self.primitive.execute(point, ep.mode, on_waypoint)
-        attempt = Attempt((row, col), tuple(float(v) for v in point), result, task_reward(result))
+        reward = task_reward(result.outcome == Outcome.SUCCESS, result.accuracy_error_m)
+        attempt = Attempt((row, col), tuple(float(v) for v in point), result, reward)
         ep.attempts.append(attempt)
-        self.frame = self.camera.capture()
+        if own_frame:
+            self.frame = self.camera.capture()
         return attempt
 
     def parcel_poses(self) -> dict[int, tuple[np.ndarray, np.ndarray]]:

@@ -188,7 +188,7 @@ class PickPrimitive:
         pre_pick = target_m - C.PRE_PICK_DISTANCE_M * approach
         q_pre = self.solve_ik(pre_pick, euler, self._q_cmd)
         lines = None if q_pre is None else self.plan_guarded(pre_pick, target_m, approach, C.APPROACH_OVERSHOOT_M, euler, q_pre)
-        if lines is None:  # refused before the robot moves
+        if lines is None or not self.carry_reachable(target_m, kind, lines[1][-1]):  # refused before the robot moves
             result.outcome = Outcome.UNREACHABLE
             return result
         try:
@@ -201,10 +201,11 @@ class PickPrimitive:
                 raise _AttemptError(Outcome.NO_CONTACT)
             notify("grip")
             tip, _ = self.world.tool_pose()
-            centre, rot = self.world.parcel_pose(parcels[0])
-            result.parcel_id = parcels[0]
+            parcel = min(parcels, key=lambda b: float(np.linalg.norm(self.world.parcel_pose(b)[0] - target_m)))
+            centre, rot = self.world.parcel_pose(parcel)
+            result.parcel_id = parcel
             result.accuracy_error_m = face_centre_error_m(tip, approach, centre, rot)
-            self.suction.grip(parcels[0])
+            self.suction.grip(parcel)
             offset = C.SIDE_POST_PICK_OFFSET_M if kind == "side" else C.TOP_POST_PICK_OFFSET_M
             post = tip + np.array(offset)
             notify("post_pick")
@@ -234,18 +235,39 @@ class PickPrimitive:
             notify("release")
             self.suction.release()
             self.world.step(RELEASE_STEPS)
-            if self.world.conveyor_id in self.world.body_contacts(held):
-                self.world.remove_parcel(held)  # the belt carries it away
-            else:
+            if self.world.conveyor_id not in self.world.body_contacts(held):
                 result.outcome = Outcome.DROPPED
         except _AttemptError as abort:
             result.outcome = abort.outcome
             self.suction.release()
+        self.clear_belt()
         notify("out_of_camera")
         self._return_out_of_camera()
         self.world.settle(SETTLE_BUDGET_STEPS)
         result.sim_steps = self.world.sim_steps - start
         return result
+
+    def carry_reachable(self, target_m: np.ndarray, kind: str, q_grip: np.ndarray) -> bool:
+        """True if post-pick, lift, turn and drop are reachable from a grip at ``target_m``
+        (planned before the robot moves, so no parcel is let go in mid-air for want of IK)."""
+        euler = C.SIDE_PICK_EULER if kind == "side" else C.TOP_PICK_EULER
+        offset = C.SIDE_POST_PICK_OFFSET_M if kind == "side" else C.TOP_POST_PICK_OFFSET_M
+        post = target_m + np.array(offset)
+        retreat = self.plan_line(target_m, post, euler, q_grip)
+        if retreat is None:
+            return False
+        lift = np.array([post[0], post[1], C.LIFT_Z_M])
+        q = retreat[-1]
+        for pos, orientation in ((lift, euler), (lift, C.TOP_PICK_EULER), (np.array(C.DROP_POSE[0]), C.DROP_POSE[1])):
+            q = self.solve_ik(pos, orientation, q)
+            if q is None:
+                return False
+        return True
+
+    def clear_belt(self) -> None:
+        """The conveyor carries away whatever lies on it (delivered or dropped there)."""
+        for body in [b for b in self.world.parcels if self.world.conveyor_id in self.world.body_contacts(b)]:
+            self.world.remove_parcel(body)
 
     def _return_out_of_camera(self) -> None:
         try:

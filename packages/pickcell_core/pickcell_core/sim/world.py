@@ -44,8 +44,15 @@ FLOOR_VERTICES, FLOOR_INDICES = _floor_grid(range(-3, 7), range(-5, 6))
 class World:
     """A headless PyBullet world holding the static cell and the arm."""
 
-    def __init__(self) -> None:
-        self.client_id = pb.connect(pb.DIRECT)
+    def __init__(self, shared_memory_key: int | None = None) -> None:
+        """A private world, or with ``shared_memory_key`` one that other processes (the
+        camera node) can render through ``pybullet.connect(SHARED_MEMORY, key=...)``."""
+        if shared_memory_key is None:
+            self.client_id = pb.connect(pb.DIRECT)
+        else:
+            self.client_id = pb.connect(pb.SHARED_MEMORY_SERVER, key=int(shared_memory_key))
+        if self.client_id < 0:
+            raise RuntimeError(f"could not start a PyBullet world (shared_memory_key={shared_memory_key!r})")
         self.rebuild()
 
     def rebuild(self) -> None:

@@ -4,7 +4,8 @@
      1.05 m; forearm 1.05 m to the wrist (A5); flange 0.12 m past the wrist; suction cup
      0.13 m. The wrist reaches 2.2 m, so every waypoint of both pick orientations over the
      whole wall (and the conveyor drop pose) is reachable within the joint limits; flange 0.17 m past the wrist; suction cup 0.15 m.
-     KUKA angle convention: A2 = A3 = 0 is the arm stretched out horizontally along +x,
+     Joint speed limits as JOINT_MAX_SPEED_RADPS in constants.py (the primitive's
+     interpolation enforces them). KUKA angle convention: A2 = A3 = 0 is the arm stretched out horizontally along +x,
      A2 = -90 deg puts the upper arm upright. Joint limits from the design notes.
      The tool frame (suction_tip) has its approach axis along +x. -->
 <robot name="kr70">
@@ -35,7 +36,7 @@
   <joint name="a2" type="revolute">
     <parent link="link_1"/><child link="link_2"/>
     <origin xyz="0.1 0 0.275" rpy="0 0 0"/><axis xyz="0 1 0"/>
-    <limit lower="-3.0543" upper="1.0472" effort="20000" velocity="2.5"/>
+    <limit lower="-3.0543" upper="1.0472" effort="20000" velocity="3.0"/>
   </joint>
   <link name="link_2">
     <inertial><origin xyz="0.525 0 0"/><mass value="80"/>
@@ -48,7 +49,7 @@
   <joint name="a3" type="revolute">
     <parent link="link_2"/><child link="link_3"/>
     <origin xyz="1.05 0 0" rpy="0 0 0"/><axis xyz="0 1 0"/>
-    <limit lower="-2.0943" upper="2.8798" effort="15000" velocity="2.5"/>
+    <limit lower="-2.0943" upper="2.8798" effort="15000" velocity="3.0"/>
   </joint>
   <link name="link_3">
     <inertial><origin xyz="0.1 0 0"/><mass value="40"/>
@@ -61,7 +62,7 @@
   <joint name="a4" type="revolute">
     <parent link="link_3"/><child link="link_4"/>
     <origin xyz="0.25 0 0" rpy="0 0 0"/><axis xyz="1 0 0"/>
-    <limit lower="-3.1416" upper="3.1416" effort="3000" velocity="4.0"/>
+    <limit lower="-3.1416" upper="3.1416" effort="3000" velocity="5.0"/>
   </joint>
   <link name="link_4">
     <inertial><origin xyz="0.4 0 0"/><mass value="25"/>
@@ -74,7 +75,7 @@
   <joint name="a5" type="revolute">
     <parent link="link_4"/><child link="link_5"/>
     <origin xyz="0.8 0 0" rpy="0 0 0"/><axis xyz="0 1 0"/>
-    <limit lower="-2.1817" upper="2.1817" effort="3000" velocity="4.0"/>
+    <limit lower="-2.1817" upper="2.1817" effort="3000" velocity="5.0"/>
   </joint>
   <link name="link_5">
     <inertial><origin xyz="0.06 0 0"/><mass value="8"/>
@@ -86,7 +87,7 @@
   <joint name="a6" type="revolute">
     <parent link="link_5"/><child link="flange"/>
     <origin xyz="0.12 0 0" rpy="0 0 0"/><axis xyz="1 0 0"/>
-    <limit lower="-6.109" upper="6.109" effort="2000" velocity="5.0"/>
+    <limit lower="-6.109" upper="6.109" effort="2000" velocity="6.0"/>
   </joint>
   <link name="flange">
     <inertial><origin xyz="0 0 0"/><mass value="2"/>

@@ -1,0 +1,78 @@
+"""numpy <-> ROS messages for the cell's images, camera info and poses."""
+
+from __future__ import annotations
+
+import numpy as np
+from geometry_msgs.msg import Point, Pose
+from sensor_msgs.msg import CameraInfo, Image
+from std_msgs.msg import Header
+
+from pickcell_core.sim.camera import Intrinsics
+
+ENCODINGS = {"rgb8": (np.uint8, 3), "32FC1": (np.float32, 1), "32SC1": (np.int32, 1)}
+
+
+def image_msg(array: np.ndarray, encoding: str, header: Header) -> Image:
+    """sensor_msgs/Image of an H x W (x C) array in one of ENCODINGS."""
+    dtype, channels = ENCODINGS[encoding]
+    data = np.ascontiguousarray(array, dtype=dtype)
+    height, width = data.shape[:2]
+    return Image(
+        header=header,
+        height=height,
+        width=width,
+        encoding=encoding,
+        is_bigendian=0,
+        step=width * channels * data.itemsize,
+        data=data.tobytes(),
+    )
+
+
+def image_array(msg: Image, encoding: str, size_px: int) -> np.ndarray:
+    """The array of an Image, or ValueError saying what is wrong with it."""
+    if msg.encoding != encoding:
+        raise ValueError(f"image encoding is {msg.encoding!r}, expected {encoding!r}")
+    if (msg.height, msg.width) != (size_px, size_px):
+        raise ValueError(f"image is {msg.height}x{msg.width}, expected {size_px}x{size_px}")
+    dtype, channels = ENCODINGS[encoding]
+    expected = size_px * size_px * channels * np.dtype(dtype).itemsize
+    if len(msg.data) != expected or msg.step != size_px * channels * np.dtype(dtype).itemsize:
+        raise ValueError(f"image has {len(msg.data)} bytes with step {msg.step}, expected {expected}")
+    array = np.frombuffer(bytes(msg.data), dtype=dtype)
+    return array.reshape((size_px, size_px, channels) if channels > 1 else (size_px, size_px))
+
+
+def camera_info_msg(k: Intrinsics, header: Header) -> CameraInfo:
+    """sensor_msgs/CameraInfo of pinhole intrinsics (no distortion)."""
+    fx, fy, cx, cy = k.fx_px, k.fy_px, k.cx_px, k.cy_px
+    return CameraInfo(
+        header=header,
+        height=k.height_px,
+        width=k.width_px,
+        distortion_model="plumb_bob",
+        d=[0.0] * 5,
+        k=[fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0],
+        r=[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+        p=[fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0],
+    )
+
+
+def pose_msg(position_m: np.ndarray, quat_xyzw: tuple[float, float, float, float]) -> Pose:
+    """geometry_msgs/Pose."""
+    pose = Pose()
+    pose.position = Point(x=float(position_m[0]), y=float(position_m[1]), z=float(position_m[2]))
+    pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = (float(q) for q in quat_xyzw)
+    return pose
+
+
+def pose_arrays(pose: Pose) -> tuple[np.ndarray, np.ndarray]:
+    """(position_m, 3x3 rotation) of a Pose."""
+    x, y, z, w = pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w
+    rot = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+    return np.array([pose.position.x, pose.position.y, pose.position.z]), rot

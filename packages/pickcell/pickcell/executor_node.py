@@ -1,0 +1,209 @@
+"""executor: owns the cell's physics world and runs pick attempts.
+
+Serves ``reset_scene`` (seed, mode) and the ``execute_pick`` action (goal: a pixel and
+the stamp of the frame it was chosen on). The pixel becomes a point through the depth
+image of that frame; a goal for an older frame, a pixel outside the image or NaN, or a
+goal after the episode's end is rejected with a reason and nothing moves. Publishes
+``joint_states`` at every waypoint, every ``pick_result``, and ``episode`` start/end
+events, and asks the camera for a new frame whenever the arm is out of its view.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Point
+from rclpy.action import ActionServer
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
+from sensor_msgs.msg import Image, JointState
+from std_msgs.msg import Header
+from std_srvs.srv import Trigger
+
+from pickcell import runtime
+from pickcell.conversions import image_array
+from pickcell.params import Param, declare_all
+from pickcell_core.sim.camera import Deprojector, observation_intrinsics
+from pickcell_core.sim.cell import PickingCell, validate_mode
+from pickcell_core.sim.kinematics import ARM_JOINTS
+from pickcell_core.sim.primitives import Outcome
+from pickcell_interfaces.action import ExecutePick
+from pickcell_interfaces.msg import EpisodeEvent, PickResult
+from pickcell_interfaces.srv import ResetScene
+
+PARAMS = (
+    Param("obs_size", 160, "Side of the square observation, pixels (as the camera's)", 16, 1024),
+    Param("shared_memory_key", 12347, "PyBullet shared-memory key under which this world is served to the camera", 1, 2**31 - 1),
+    Param("capture_timeout_s", 10.0, "How long to wait for the camera's frame after a capture request, s", 0.1, 600.0),
+)
+OUTCOME_CODES = {o.value: getattr(PickResult, o.name) for o in Outcome}
+LATCHED = QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class ExecutorNode(Node):
+    """The cell's world, its pick primitive and its episode bookkeeping."""
+
+    def __init__(self) -> None:
+        super().__init__("executor")
+        p = declare_all(self, PARAMS)
+        self.obs_size = p["obs_size"]
+        self.capture_timeout_s = p["capture_timeout_s"]
+        self.cell = PickingCell(self.obs_size, "fast", shared_memory_key=p["shared_memory_key"])
+        self.deprojector = Deprojector(observation_intrinsics(self.obs_size))
+        self.episode_counter = 0
+        self.lock = threading.Lock()  # one reset or pick at a time
+        self.frame_arrived = threading.Condition()
+        self.latest_stamp: Time | None = None
+        self.latest_xyz = None
+        group = ReentrantCallbackGroup()
+        self.joint_pub = self.create_publisher(JointState, "joint_states", 10)
+        self.result_pub = self.create_publisher(PickResult, "pick_result", QoSProfile(depth=100))
+        self.episode_pub = self.create_publisher(EpisodeEvent, "episode", LATCHED)
+        self.capture_client = self.create_client(Trigger, "camera/capture", callback_group=group)
+        self.depth_sub = self.create_subscription(
+            Image, "camera/depth/image_raw", self.on_depth, qos_profile_sensor_data, callback_group=group
+        )
+        self.reset_srv = self.create_service(ResetScene, "reset_scene", self.on_reset, callback_group=group)
+        self.action_server = ActionServer(self, ExecutePick, "execute_pick", execute_callback=self.on_execute, callback_group=group)
+        self.get_logger().info(f"serving world {p['shared_memory_key']}; waiting for reset_scene")
+
+    # --- inputs --------------------------------------------------------------------
+    def on_depth(self, msg: Image) -> None:
+        """Keep the latest depth frame as robot-frame points, by stamp."""
+        try:
+            depth = image_array(msg, "32FC1", self.obs_size)
+        except ValueError as err:
+            self.get_logger().error(f"dropped a depth image: {err}")
+            return
+        with self.frame_arrived:
+            self.latest_stamp, self.latest_xyz = msg.header.stamp, self.deprojector.xyz(depth)
+            self.frame_arrived.notify_all()
+
+    def on_reset(self, request: ResetScene.Request, response: ResetScene.Response) -> ResetScene.Response:
+        """New seeded wall; the first frame is captured before the answer."""
+        try:
+            mode = validate_mode(request.mode)
+        except ValueError as err:
+            response.success, response.message = False, str(err)
+            return response
+        with self.lock:
+            self.cell.reset(request.seed, mode, capture=False)
+            self.episode_counter += 1
+            self.capture()
+            self.publish_joints()
+            self.publish_episode(EpisodeEvent.STARTED)
+        response.success, response.episode = True, self.episode_counter
+        response.message = f"episode {self.episode_counter}: seed {request.seed}, mode {mode}"
+        return response
+
+    def on_execute(self, goal_handle) -> ExecutePick.Result:
+        """Run one pick attempt, or reject the goal with a reason."""
+        goal = goal_handle.request
+        with self.lock:
+            reason = self.refusal(goal)
+            if reason:
+                goal_handle.abort()
+                self.get_logger().warning(f"rejected goal ({goal.row}, {goal.col}): {reason}")
+                return ExecutePick.Result(
+                    outcome=PickResult.REJECTED,
+                    accuracy_error_m=math.nan,
+                    parcel_id=-1,
+                    parcels_left=len(self.cell.world.parcels),
+                    message=reason,
+                )
+
+            def feedback(waypoint: str) -> None:
+                goal_handle.publish_feedback(ExecutePick.Feedback(waypoint=waypoint))
+                self.publish_joints()
+
+            attempt = self.cell.pick((int(goal.row), int(goal.col)), feedback, xyz_m=self.latest_xyz)
+            self.capture()
+            self.publish_joints()
+            self.result_pub.publish(self.result_msg(attempt))
+            if self.cell.done:
+                self.publish_episode(EpisodeEvent.ENDED)
+        goal_handle.succeed()
+        r = attempt.result
+        return ExecutePick.Result(
+            outcome=OUTCOME_CODES[r.outcome.value],
+            accuracy_error_m=r.accuracy_error_m,
+            parcel_id=r.parcel_id,
+            parcels_left=len(self.cell.world.parcels),
+            message=r.outcome.value,
+        )
+
+    def refusal(self, goal: ExecutePick.Goal) -> str:
+        """Why this goal cannot run now ('' if it can)."""
+        if self.cell.episode is None:
+            return "no episode: call reset_scene first"
+        if self.cell.done:
+            return f"the episode is over ({len(self.cell.episode.attempts)} attempts): call reset_scene"
+        for name in ("row", "col"):
+            v = float(getattr(goal, name))
+            if not math.isfinite(v) or not v.is_integer() or not 0 <= v < self.obs_size:
+                return f"pick {name} = {v} is not a pixel: expected an integer in [0, {self.obs_size - 1}]"
+        latest = "none" if self.latest_stamp is None else stamp_text(self.latest_stamp)
+        if stamp_text(goal.frame_stamp) != latest:
+            return f"stale frame: the goal was chosen on frame {stamp_text(goal.frame_stamp)}, the latest is {latest}"
+        return ""
+
+    # --- outputs -------------------------------------------------------------------
+    def capture(self) -> None:
+        """Ask the camera for a frame (the arm is out of view) and wait until its depth arrives."""
+        if not self.capture_client.wait_for_service(timeout_sec=self.capture_timeout_s):
+            self.get_logger().error("camera/capture is not available: no new frame")
+            return
+        before = self.latest_stamp
+        self.capture_client.call(Trigger.Request())
+        with self.frame_arrived:
+            if not self.frame_arrived.wait_for(lambda: self.latest_stamp is not before, timeout=self.capture_timeout_s):
+                self.get_logger().error("the camera's depth frame did not arrive")
+
+    def publish_joints(self) -> None:
+        """sensor_msgs/JointState of the arm now."""
+        msg = JointState(header=Header(stamp=self.get_clock().now().to_msg(), frame_id="base_link"), name=list(ARM_JOINTS))
+        msg.position = [float(q) for q in self.cell.world.joint_positions()]
+        self.joint_pub.publish(msg)
+
+    def publish_episode(self, event: int) -> None:
+        """Latched episode start/end event."""
+        ep = self.cell.episode
+        header = Header(stamp=self.get_clock().now().to_msg(), frame_id="base_link")
+        msg = EpisodeEvent(header=header, event=event, episode=self.episode_counter, seed=ep.seed, mode=ep.mode)
+        msg.attempts, msg.picked = len(ep.attempts), ep.picked
+        self.episode_pub.publish(msg)
+
+    def result_msg(self, attempt) -> PickResult:
+        """The PickResult message of an attempt."""
+        r, ep = attempt.result, self.cell.episode
+        return PickResult(
+            header=Header(stamp=self.get_clock().now().to_msg(), frame_id="base_link"),
+            episode=self.episode_counter,
+            step=len(ep.attempts) - 1,
+            seed=ep.seed,
+            row=attempt.pixel[0],
+            col=attempt.pixel[1],
+            point=Point(x=attempt.point_m[0], y=attempt.point_m[1], z=attempt.point_m[2]),
+            outcome=OUTCOME_CODES[r.outcome.value],
+            pick_type=PickResult.SIDE if r.pick_type == "side" else PickResult.TOP,
+            accuracy_error_m=r.accuracy_error_m,
+            parcel_id=r.parcel_id,
+            picked=ep.picked,
+            parcels_left=len(self.cell.world.parcels),
+            task_reward=attempt.reward,
+            sim_steps=r.sim_steps,
+            done=self.cell.done,
+        )
+
+
+def stamp_text(stamp: Time) -> str:
+    """A stamp as 'sec.nanosec'."""
+    return f"{stamp.sec}.{stamp.nanosec:09d}"
+
+
+def main() -> None:
+    """ros2 run pickcell executor"""
+    runtime.run(ExecutorNode, threads=4)

@@ -1,0 +1,122 @@
+"""expert: the scripted policy as an actor of the cell.
+
+For every new frame (depth, segmentation and parcel poses with one stamp) of an
+episode in progress, it sends one ``execute_pick`` goal carrying that stamp. Images of
+the wrong size or encoding are logged and dropped. On start it asks the camera for a
+fresh frame, so a restarted actor picks up the episode where it stands.
+"""
+
+from __future__ import annotations
+
+import functools
+
+from rclpy.action import ActionClient
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
+from sensor_msgs.msg import Image
+from std_srvs.srv import Trigger
+
+from pickcell import runtime
+from pickcell.conversions import image_array, pose_arrays
+from pickcell.params import Param, declare_all
+from pickcell_core.policies.expert import ScriptedExpert
+from pickcell_core.sim.camera import Deprojector, Frame, observation_intrinsics
+from pickcell_interfaces.action import ExecutePick
+from pickcell_interfaces.msg import EpisodeEvent, ParcelPoses
+
+PARAMS = (Param("obs_size", 160, "Side of the square observation, pixels (as the camera's)", 16, 1024),)
+INPUTS = {
+    "rgb": ("camera/color/image_raw", "rgb8"),
+    "depth": ("camera/depth/image_raw", "32FC1"),
+    "segmentation": ("camera/segmentation/image_raw", "32SC1"),
+}
+
+
+class ExpertNode(Node):
+    """Sends the scripted expert's pick for each new frame."""
+
+    def __init__(self) -> None:
+        super().__init__("expert")
+        p = declare_all(self, PARAMS)
+        self.obs_size = p["obs_size"]
+        self.deprojector = Deprojector(observation_intrinsics(self.obs_size))
+        self.frames: dict[tuple[int, int], dict] = {}  # stamp -> parts received so far
+        self.episode: EpisodeEvent | None = None
+        self.acted_on: tuple[int, int] | None = None
+        self.goal_in_flight = False
+        for part, (topic, encoding) in INPUTS.items():
+            callback = functools.partial(self.on_image, part=part, encoding=encoding)
+            self.create_subscription(Image, topic, callback, qos_profile_sensor_data)
+        self.create_subscription(ParcelPoses, "parcel_poses", self.on_poses, QoSProfile(depth=5))
+        latched = QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.create_subscription(EpisodeEvent, "episode", self.on_episode, latched)
+        self.pick_client = ActionClient(self, ExecutePick, "execute_pick")
+        self.capture_client = self.create_client(Trigger, "camera/capture")
+        self.asked_for_frame = False
+        self.create_timer(0.25, self.on_timer)
+
+    def on_timer(self) -> None:
+        """Once the camera is up, ask it for a frame (so a restarted actor resumes the
+        episode where it stands); retry acting if the executor was not up yet."""
+        if not self.asked_for_frame and self.capture_client.service_is_ready():
+            self.asked_for_frame = True
+            self.capture_client.call_async(Trigger.Request())
+        self.act()
+
+    def on_image(self, msg: Image, part: str, encoding: str) -> None:
+        try:
+            array = image_array(msg, encoding, self.obs_size)
+        except ValueError as err:
+            self.get_logger().warning(f"dropped {part} image: {err}")
+            return
+        self.add_part(msg.header.stamp, part, array)
+
+    def on_poses(self, msg: ParcelPoses) -> None:
+        self.add_part(msg.header.stamp, "poses", {i: pose_arrays(p) for i, p in zip(msg.ids, msg.poses, strict=True)})
+
+    def on_episode(self, msg: EpisodeEvent) -> None:
+        self.episode = msg
+        self.act()
+
+    def add_part(self, stamp, part: str, value) -> None:
+        key = (stamp.sec, stamp.nanosec)
+        self.frames.setdefault(key, {})[part] = value
+        for old in [k for k in self.frames if k < key]:
+            del self.frames[old]
+        self.act()
+
+    def act(self) -> None:
+        """Send a goal for the newest complete frame, once, while an episode runs."""
+        if self.goal_in_flight or self.episode is None or self.episode.event != EpisodeEvent.STARTED or not self.frames:
+            return
+        key = max(self.frames)
+        parts = self.frames[key]
+        if key == self.acted_on or not {"rgb", "depth", "segmentation", "poses"} <= parts.keys():
+            return
+        frame = Frame(parts["rgb"], parts["depth"], self.deprojector.xyz(parts["depth"]), parts["segmentation"])
+        pixel = ScriptedExpert(self.episode.mode).act(frame, parts["poses"])
+        if pixel is None:
+            return
+        if not self.pick_client.server_is_ready():
+            return
+        self.acted_on, self.goal_in_flight = key, True
+        goal = ExecutePick.Goal(row=float(pixel[0]), col=float(pixel[1]))
+        goal.frame_stamp.sec, goal.frame_stamp.nanosec = key
+        self.pick_client.send_goal_async(goal).add_done_callback(self.on_goal_sent)
+
+    def on_goal_sent(self, future) -> None:
+        handle = future.result()
+        if not handle.accepted:
+            self.goal_in_flight = False
+            return
+        handle.get_result_async().add_done_callback(self.on_result)
+
+    def on_result(self, future) -> None:
+        self.goal_in_flight = False
+        self.get_logger().debug(f"pick ended: {future.result().result.message}")
+        self.act()
+
+
+def main() -> None:
+    """ros2 run pickcell expert"""
+    runtime.run(ExpertNode)

@@ -1,0 +1,65 @@
+"""Declared parameters: one table per node, each with a description and a range.
+
+A node declares every parameter it has through ``declare_all``; a value out of range
+or of the wrong type, or a parameter the node does not have, stops the node with a
+message that names it (``ParameterError``), as a misconfigured node on a cell should.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.node import Node
+
+BUILTIN = {"use_sim_time"}
+
+
+class ParameterError(ValueError):
+    """A node's parameters are not acceptable; the message names the parameter."""
+
+
+@dataclass(frozen=True)
+class Param:
+    """One declared parameter."""
+
+    name: str
+    default: object
+    description: str
+    low: float | None = None  # inclusive range for numbers
+    high: float | None = None
+    choices: tuple[str, ...] = ()  # allowed values for strings
+
+    def descriptor(self) -> ParameterDescriptor:
+        """The ROS descriptor (description, range, constraints) of this parameter."""
+        d = ParameterDescriptor(name=self.name, description=self.description)
+        if isinstance(self.default, bool):
+            return d
+        if isinstance(self.default, int) and self.low is not None:
+            d.integer_range = [IntegerRange(from_value=int(self.low), to_value=int(self.high), step=0)]
+        elif isinstance(self.default, float) and self.low is not None:
+            d.floating_point_range = [FloatingPointRange(from_value=float(self.low), to_value=float(self.high), step=0.0)]
+        if self.choices:
+            d.additional_constraints = "one of: " + ", ".join(self.choices)
+        return d
+
+
+def declare_all(node: Node, params: tuple[Param, ...]) -> dict[str, object]:
+    """Declare ``params`` on ``node`` and return their values; ParameterError if any
+    value is bad or if the node was given a parameter it does not declare."""
+    known = {p.name for p in params}
+    unknown = sorted(set(node._parameter_overrides) - known - BUILTIN)
+    if unknown:
+        raise ParameterError(f"node '{node.get_name()}' has no parameter(s) {unknown}; its parameters are {sorted(known)}")
+    values = {}
+    for p in params:
+        try:
+            values[p.name] = node.declare_parameter(p.name, p.default, p.descriptor()).value
+        except (InvalidParameterValueException, InvalidParameterTypeException) as err:
+            raise ParameterError(f"parameter '{p.name}' of node '{node.get_name()}': {err}") from err
+        if p.choices and values[p.name] not in p.choices:
+            raise ParameterError(
+                f"parameter '{p.name}' of node '{node.get_name()}' is {values[p.name]!r}; it must be one of {list(p.choices)}"
+            )
+    return values

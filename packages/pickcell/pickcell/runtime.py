@@ -1,0 +1,35 @@
+"""The one way every pickcell node starts, spins and stops (the ros2/examples shape)."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+
+from pickcell.params import ParameterError
+
+EXIT_BAD_PARAMETERS = 2
+
+
+def run(make_node: Callable[[], Node], threads: int = 1) -> None:
+    """rclpy.init -> node -> spin until Ctrl-C or shutdown -> clean up; a node whose
+    parameters are refused exits with EXIT_BAD_PARAMETERS and the reason on stderr."""
+    rclpy.init(args=sys.argv)
+    node = None
+    try:
+        node = make_node()
+        executor = MultiThreadedExecutor(num_threads=threads) if threads > 1 else rclpy.executors.SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except ParameterError as err:
+        print(f"[ERROR] {err}", file=sys.stderr, flush=True)
+        sys.exit(EXIT_BAD_PARAMETERS)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
