@@ -15,6 +15,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/EpisodeEvent.msg"
   "msg/ParcelPoses.msg"
   "srv/ResetScene.srv"
+  "srv/RenderScene.srv"
   "srv/ComputeReward.srv"
   "srv/ScoreTransitions.srv"
   "action/ExecutePick.action"

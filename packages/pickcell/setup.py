@@ -26,6 +26,7 @@ setup(
             "executor = pickcell.executor_node:main",
             "expert = pickcell.expert_node:main",
             "reward = pickcell.reward_node:main",
+            "recorder = pickcell.recorder_node:main",
         ]
     },
 )

@@ -1,16 +1,16 @@
-"""camera: renders the cell's world on request and publishes what the camera sees.
+"""camera: renders the cell's world and publishes what the camera sees.
 
-Connects to the executor's PyBullet world through shared memory. On each
-``camera/capture`` request it renders one frame and publishes, all with one stamp:
-colour, depth (32FC1, metres) and their camera_info (sensor-data QoS), and for the
-scripted expert (simulation only) the segmentation and the true parcel poses.
+It keeps a visual copy of the executor's world (a PyBullet world that is never
+stepped). ``camera/render_scene`` (sent by the executor whenever the arm is out of the
+camera's view) puts the copy into the executor's state and renders it; ``camera/capture``
+renders the latest state again under a new stamp (an actor that just started asks for
+it). Each frame publishes, with one stamp: colour, depth (32FC1, metres) and their
+camera_info (sensor-data QoS), and for the scripted expert (simulation only) the
+segmentation and the true parcel poses. Ids are the executor's body ids.
 """
 
 from __future__ import annotations
 
-import time
-
-import pybullet as pb
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image
@@ -19,39 +19,72 @@ from std_srvs.srv import Trigger
 
 from pickcell import runtime
 from pickcell.conversions import camera_info_msg, image_msg, pose_msg
-from pickcell.params import Param, ParameterError, declare_all
+from pickcell.params import Param, declare_all
 from pickcell_core.sim.camera import RENDER_PATHS, Camera
+from pickcell_core.sim.world import World
 from pickcell_interfaces.msg import ParcelPoses
+from pickcell_interfaces.srv import RenderScene
 
 PARAMS = (
     Param("obs_size", 160, "Side of the square observation, pixels", 16, 1024),
     Param("render_path", "fast", "fast: render the crop only; full: render 720x1280, crop, resize", choices=RENDER_PATHS),
-    Param("shared_memory_key", 12347, "PyBullet shared-memory key of the executor's world", 1, 2**31 - 1),
-    Param("connect_timeout_s", 30.0, "How long to wait for the executor's world to come up, s", 0.1, 600.0),
     Param("frame_id", "camera_color_optical_frame", "Frame of the images (REP 103 optical frame)"),
 )
 
 
 class CameraNode(Node):
-    """Publishes one frame of the shared world per capture request."""
+    """Publishes one frame per render request."""
 
     def __init__(self) -> None:
         super().__init__("camera")
         p = declare_all(self, PARAMS)
         self.frame_id = p["frame_id"]
-        self.client_id = connect_shared_world(p["shared_memory_key"], p["connect_timeout_s"])
-        self.camera = Camera(self.client_id, p["obs_size"], p["render_path"])
+        self.world = World()  # the visual copy, never stepped
+        self.camera = Camera(self.world.client_id, p["obs_size"], p["render_path"])
+        self.episode: int | None = None
         self.color_pub = self.create_publisher(Image, "camera/color/image_raw", qos_profile_sensor_data)
         self.color_info_pub = self.create_publisher(CameraInfo, "camera/color/camera_info", qos_profile_sensor_data)
         self.depth_pub = self.create_publisher(Image, "camera/depth/image_raw", qos_profile_sensor_data)
         self.depth_info_pub = self.create_publisher(CameraInfo, "camera/depth/camera_info", qos_profile_sensor_data)
         self.segmentation_pub = self.create_publisher(Image, "camera/segmentation/image_raw", qos_profile_sensor_data)
         self.poses_pub = self.create_publisher(ParcelPoses, "parcel_poses", QoSProfile(depth=5))
+        self.render_srv = self.create_service(RenderScene, "camera/render_scene", self.on_render_scene)
         self.capture_srv = self.create_service(Trigger, "camera/capture", self.on_capture)
-        self.get_logger().info(f"rendering world {p['shared_memory_key']} at {p['obs_size']} px ({p['render_path']} path)")
+        self.get_logger().info(f"camera up: {p['obs_size']} px, {p['render_path']} render path")
+
+    def on_render_scene(self, request: RenderScene.Request, response: RenderScene.Response) -> RenderScene.Response:
+        """Mirror the executor's state, then render and publish a frame."""
+        if len(request.ids) != len(request.poses) or len(request.ids) != len(request.colors) or len(request.joint_positions) != 6:
+            response.success, response.message = False, "ids, poses and colors must have one entry per parcel, joint_positions six"
+            return response
+        if request.episode != self.episode:
+            self.world.rebuild()
+            self.episode = request.episode
+        parcels = {
+            int(i): ((p.position.x, p.position.y, p.position.z), (p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w),
+                     (c.r, c.g, c.b, c.a))
+            for i, p, c in zip(request.ids, request.poses, request.colors, strict=True)
+        }  # fmt: skip
+        try:
+            self.world.mirror(request.joint_positions, parcels)
+        except ValueError as err:
+            response.success, response.message = False, str(err)
+            return response
+        response.stamp = self.publish_frame()
+        response.success, response.message = True, f"{response.stamp.sec}.{response.stamp.nanosec:09d}"
+        return response
 
     def on_capture(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        """Render and publish one frame; the response message carries its stamp."""
+        """Render the latest state again, under a new stamp."""
+        if self.episode is None:
+            response.success, response.message = False, "no scene yet: the executor has not reset an episode"
+            return response
+        stamp = self.publish_frame()
+        response.success, response.message = True, f"{stamp.sec}.{stamp.nanosec:09d}"
+        return response
+
+    def publish_frame(self):
+        """Render and publish colour, depth, camera_info, segmentation and poses; the stamp."""
         frame = self.camera.capture()
         header = Header(stamp=self.get_clock().now().to_msg(), frame_id=self.frame_id)
         info = camera_info_msg(self.camera.intrinsics, header)
@@ -60,35 +93,12 @@ class CameraNode(Node):
         self.depth_pub.publish(image_msg(frame.depth_m, "32FC1", header))
         self.depth_info_pub.publish(info)
         self.segmentation_pub.publish(image_msg(frame.segmentation, "32SC1", header))
-        self.poses_pub.publish(self.parcel_poses(header))
-        response.success = True
-        response.message = f"{header.stamp.sec}.{header.stamp.nanosec:09d}"
-        return response
-
-    def parcel_poses(self, header: Header) -> ParcelPoses:
-        """True poses of the free bodies (the parcels), ids as in the segmentation."""
-        cid = self.client_id
-        pb.syncBodyInfo(physicsClientId=cid)
-        msg = ParcelPoses(header=Header(stamp=header.stamp, frame_id="base_link"))
-        for i in range(pb.getNumBodies(physicsClientId=cid)):
-            body = pb.getBodyUniqueId(i, physicsClientId=cid)
-            if pb.getNumJoints(body, physicsClientId=cid) == 0 and pb.getDynamicsInfo(body, -1, physicsClientId=cid)[0] > 0:
-                pos, quat = pb.getBasePositionAndOrientation(body, physicsClientId=cid)
-                msg.ids.append(body)
-                msg.poses.append(pose_msg(pos, quat))
-        return msg
-
-
-def connect_shared_world(key: int, timeout_s: float) -> int:
-    """Client id of the PyBullet world served under ``key``; waits for it to come up."""
-    deadline = time.monotonic() + timeout_s
-    while True:
-        client = pb.connect(pb.SHARED_MEMORY, key=key)
-        if client >= 0:
-            return client
-        if time.monotonic() > deadline:
-            raise ParameterError(f"no PyBullet world is served under shared_memory_key {key} (is the executor running?)")
-        time.sleep(0.1)
+        poses = ParcelPoses(header=Header(stamp=header.stamp, frame_id="base_link"))
+        for body in self.world.parcels:
+            poses.ids.append(body)
+            poses.poses.append(pose_msg(*self.world.parcel_quat(body)))
+        self.poses_pub.publish(poses)
+        return header.stamp
 
 
 def main() -> None:

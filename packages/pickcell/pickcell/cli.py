@@ -84,6 +84,78 @@ def episode(
         typer.echo(f"wrote {path}")
 
 
+class Actor(enum.StrEnum):
+    """Actors of the node graph."""
+
+    expert = "expert"
+
+
+def _graph_args(cells: int, domain_id: int | None, log_dir: Path) -> dict:
+    import os
+
+    if domain_id is None:
+        domain_id = int(os.environ.get("ROS_DOMAIN_ID", 0)) or 1 + os.getpid() % 100
+    return {"cells": cells, "domain_id": domain_id, "log_dir": log_dir}
+
+
+@app.command()
+def up(
+    cells: Annotated[int, typer.Option(min=1, max=16, help="Cells side by side, each with its own world (/cell_0 ...).")] = 1,
+    policy: Annotated[Actor, typer.Option(help="The actor node of each cell.")] = Actor.expert,
+    episodes: Annotated[int, typer.Option(min=1, help="Episodes per cell.")] = 1,
+    seed: Annotated[int, typer.Option(min=0, help="Seed of the first episode; cell c of episode e gets seed + e * cells + c.")] = 0,
+    mode: Annotated[Mode, typer.Option(help="side: side picks only; side_top: top picks below z = 0.5 m.")] = Mode.side,
+    record: Annotated[Path | None, typer.Option(help="Record each cell's episodes as rosbag2 (MCAP) folders here.")] = None,
+    domain_id: Annotated[int | None, typer.Option(min=0, max=232, help="ROS_DOMAIN_ID of the graph (default: a free one).")] = None,
+    log_dir: Annotated[Path, typer.Option(help="Where each node's output goes.")] = Path("runs/up"),
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object per episode and cell.")] = False,
+) -> None:
+    """Start every node of the cell(s) as its own process, run episodes, stop cleanly."""
+    from pickcell import bringup
+
+    graph = bringup.Graph(actor=policy.value, record_dir=record, **_graph_args(cells, domain_id, log_dir))
+
+    def report(s: dict) -> None:
+        if as_json:
+            typer.echo(json.dumps(s))
+        else:
+            typer.echo(f"cell {s['cell']} seed {s['seed']}: picked {s['picked']} of 42 in {s['attempts']} attempts, {s['wall_s']:.2f} s")
+
+    try:
+        bringup.run(graph, episodes, seed, mode.value, 160, report)
+    except bringup.GraphError as err:
+        typer.echo(f"error: {err}", err=True)
+        raise typer.Exit(1) from err
+    except KeyboardInterrupt:
+        typer.echo("interrupted: the graph was shut down", err=True)
+        raise typer.Exit(130) from None
+
+
+@app.command("record-expert")
+def record_expert(
+    episodes: Annotated[int, typer.Option(min=1, help="Expert episodes to record.")] = 1,
+    out: Annotated[Path, typer.Option(help="Folder for the episode bags (rosbag2, MCAP).")] = Path("bags/expert"),
+    seed: Annotated[int, typer.Option(min=0, help="Seed of the first episode.")] = 0,
+    mode: Annotated[Mode, typer.Option(help="Pick mode.")] = Mode.side,
+    log_dir: Annotated[Path, typer.Option(help="Where each node's output goes.")] = Path("runs/record-expert"),
+) -> None:
+    """Record expert episodes (observations, pick points, results) as bags, with a progress bar."""
+    from tqdm import tqdm
+
+    from pickcell import bringup
+
+    topics = ["camera/color/image_raw", "camera/color/camera_info", "pick_result", "episode"]
+    graph = bringup.Graph(actor="expert", record_dir=out, record_topics=topics, **_graph_args(1, None, log_dir))
+    picked = []
+    with tqdm(total=episodes * 42, unit="pick", desc="recording expert") as bar:
+        try:
+            bringup.run(graph, episodes, seed, mode.value, 160, lambda s: picked.append(s["picked"]), on_result=lambda c, r: bar.update())
+        except bringup.GraphError as err:
+            typer.echo(f"error: {err}", err=True)
+            raise typer.Exit(1) from err
+    typer.echo(f"recorded {episodes} episodes ({sum(picked)} parcels picked) under {out / 'cell_0'}")
+
+
 def main() -> None:
     """Console-script entry point."""
     app()

@@ -8,8 +8,14 @@ from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 
 from pickcell_core.sim.camera import Intrinsics
+from pickcell_core.sim.primitives import Outcome
+from pickcell_interfaces.msg import PickResult
 
 ENCODINGS = {"rgb8": (np.uint8, 3), "32FC1": (np.float32, 1), "32SC1": (np.int32, 1)}
+
+
+OUTCOME_CODES = {o.value: getattr(PickResult, o.name) for o in Outcome}  # name -> PickResult constant
+OUTCOME_NAMES = {code: name for name, code in OUTCOME_CODES.items()} | {PickResult.REJECTED: "rejected"}
 
 
 def image_msg(array: np.ndarray, encoding: str, header: Header) -> Image:

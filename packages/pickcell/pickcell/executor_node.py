@@ -5,7 +5,8 @@ the stamp of the frame it was chosen on). The pixel becomes a point through the 
 image of that frame; a goal for an older frame, a pixel outside the image or NaN, or a
 goal after the episode's end is rejected with a reason and nothing moves. Publishes
 ``joint_states`` at every waypoint, every ``pick_result``, and ``episode`` start/end
-events, and asks the camera for a new frame whenever the arm is out of its view.
+events, and has the camera render the world (sent in the request) whenever the arm is out of
+its view.
 """
 
 from __future__ import annotations
@@ -20,26 +21,22 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import Image, JointState
-from std_msgs.msg import Header
-from std_srvs.srv import Trigger
+from std_msgs.msg import ColorRGBA, Header
 
 from pickcell import runtime
-from pickcell.conversions import image_array
+from pickcell.conversions import OUTCOME_CODES, image_array, pose_msg
 from pickcell.params import Param, declare_all
 from pickcell_core.sim.camera import Deprojector, observation_intrinsics
 from pickcell_core.sim.cell import PickingCell, validate_mode
 from pickcell_core.sim.kinematics import ARM_JOINTS
-from pickcell_core.sim.primitives import Outcome
 from pickcell_interfaces.action import ExecutePick
 from pickcell_interfaces.msg import EpisodeEvent, PickResult
-from pickcell_interfaces.srv import ResetScene
+from pickcell_interfaces.srv import RenderScene, ResetScene
 
 PARAMS = (
     Param("obs_size", 160, "Side of the square observation, pixels (as the camera's)", 16, 1024),
-    Param("shared_memory_key", 12347, "PyBullet shared-memory key under which this world is served to the camera", 1, 2**31 - 1),
     Param("capture_timeout_s", 10.0, "How long to wait for the camera's frame after a capture request, s", 0.1, 600.0),
 )
-OUTCOME_CODES = {o.value: getattr(PickResult, o.name) for o in Outcome}
 LATCHED = QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
@@ -51,7 +48,7 @@ class ExecutorNode(Node):
         p = declare_all(self, PARAMS)
         self.obs_size = p["obs_size"]
         self.capture_timeout_s = p["capture_timeout_s"]
-        self.cell = PickingCell(self.obs_size, "fast", shared_memory_key=p["shared_memory_key"])
+        self.cell = PickingCell(self.obs_size, "fast")
         self.deprojector = Deprojector(observation_intrinsics(self.obs_size))
         self.episode_counter = 0
         self.lock = threading.Lock()  # one reset or pick at a time
@@ -62,13 +59,13 @@ class ExecutorNode(Node):
         self.joint_pub = self.create_publisher(JointState, "joint_states", 10)
         self.result_pub = self.create_publisher(PickResult, "pick_result", QoSProfile(depth=100))
         self.episode_pub = self.create_publisher(EpisodeEvent, "episode", LATCHED)
-        self.capture_client = self.create_client(Trigger, "camera/capture", callback_group=group)
+        self.render_client = self.create_client(RenderScene, "camera/render_scene", callback_group=group)
         self.depth_sub = self.create_subscription(
             Image, "camera/depth/image_raw", self.on_depth, qos_profile_sensor_data, callback_group=group
         )
         self.reset_srv = self.create_service(ResetScene, "reset_scene", self.on_reset, callback_group=group)
         self.action_server = ActionServer(self, ExecutePick, "execute_pick", execute_callback=self.on_execute, callback_group=group)
-        self.get_logger().info(f"serving world {p['shared_memory_key']}; waiting for reset_scene")
+        self.get_logger().info("executor up: waiting for reset_scene")
 
     # --- inputs --------------------------------------------------------------------
     def on_depth(self, msg: Image) -> None:
@@ -92,9 +89,9 @@ class ExecutorNode(Node):
         with self.lock:
             self.cell.reset(request.seed, mode, capture=False)
             self.episode_counter += 1
+            self.publish_episode(EpisodeEvent.STARTED)  # before the first frame, so recorders catch it
             self.capture()
             self.publish_joints()
-            self.publish_episode(EpisodeEvent.STARTED)
         response.success, response.episode = True, self.episode_counter
         response.message = f"episode {self.episode_counter}: seed {request.seed}, mode {mode}"
         return response
@@ -152,14 +149,24 @@ class ExecutorNode(Node):
 
     # --- outputs -------------------------------------------------------------------
     def capture(self) -> None:
-        """Ask the camera for a frame (the arm is out of view) and wait until its depth arrives."""
-        if not self.capture_client.wait_for_service(timeout_sec=self.capture_timeout_s):
-            self.get_logger().error("camera/capture is not available: no new frame")
+        """Have the camera render the world as it is now (the arm is out of view) and
+        wait until that frame's depth arrives."""
+        if not self.render_client.wait_for_service(timeout_sec=self.capture_timeout_s):
+            self.get_logger().error("camera/render_scene is not available: no new frame")
             return
-        before = self.latest_stamp
-        self.capture_client.call(Trigger.Request())
+        world = self.cell.world
+        request = RenderScene.Request(episode=self.episode_counter, joint_positions=[float(q) for q in world.joint_positions()])
+        for body in world.parcels:
+            request.ids.append(body)
+            request.poses.append(pose_msg(*world.parcel_quat(body)))
+            r, g, b, a = world.parcel_rgba[body]
+            request.colors.append(ColorRGBA(r=r, g=g, b=b, a=a))
+        answer = self.render_client.call(request)
+        if not answer.success:
+            self.get_logger().error(f"the camera did not render: {answer.message}")
+            return
         with self.frame_arrived:
-            if not self.frame_arrived.wait_for(lambda: self.latest_stamp is not before, timeout=self.capture_timeout_s):
+            if not self.frame_arrived.wait_for(lambda: self.latest_stamp == answer.stamp, timeout=self.capture_timeout_s):
                 self.get_logger().error("the camera's depth frame did not arrive")
 
     def publish_joints(self) -> None:

@@ -84,8 +84,8 @@ class EpisodeState:
 class PickingCell:
     """A simulated cell that runs 42-attempt episodes of pixel picks."""
 
-    def __init__(self, obs_size_px: int = C.DEFAULT_OBS_SIZE_PX, render_path: str = "fast", shared_memory_key: int | None = None) -> None:
-        self.world = World(shared_memory_key)
+    def __init__(self, obs_size_px: int = C.DEFAULT_OBS_SIZE_PX, render_path: str = "fast") -> None:
+        self.world = World()
         self.camera = Camera(self.world.client_id, obs_size_px, render_path)
         self.suction = Suction(self.world)
         self.primitive = PickPrimitive(self.world, self.suction)

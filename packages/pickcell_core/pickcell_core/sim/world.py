@@ -44,15 +44,8 @@ FLOOR_VERTICES, FLOOR_INDICES = _floor_grid(range(-3, 7), range(-5, 6))
 class World:
     """A headless PyBullet world holding the static cell and the arm."""
 
-    def __init__(self, shared_memory_key: int | None = None) -> None:
-        """A private world, or with ``shared_memory_key`` one that other processes (the
-        camera node) can render through ``pybullet.connect(SHARED_MEMORY, key=...)``."""
-        if shared_memory_key is None:
-            self.client_id = pb.connect(pb.DIRECT)
-        else:
-            self.client_id = pb.connect(pb.SHARED_MEMORY_SERVER, key=int(shared_memory_key))
-        if self.client_id < 0:
-            raise RuntimeError(f"could not start a PyBullet world (shared_memory_key={shared_memory_key!r})")
+    def __init__(self) -> None:
+        self.client_id = pb.connect(pb.DIRECT)
         self.rebuild()
 
     def rebuild(self) -> None:
@@ -89,6 +82,7 @@ class World:
         collision_half = [half, half - C.PARCEL_COLUMN_GAP_M / 2, half]
         self._parcel_shape = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=collision_half, physicsClientId=cid)
         self.parcels: list[int] = []
+        self.parcel_rgba: dict[int, tuple[float, float, float, float]] = {}
         self.held_parcel: int | None = None  # set through begin_hold / end_hold
         self.sim_steps = 0  # since the last rebuild, i.e. since the episode's reset
         self._resting_checks = 0
@@ -156,6 +150,7 @@ class World:
         body = pb.createMultiBody(C.PARCEL_MASS_KG, self._parcel_shape, vis, position_m, useMaximalCoordinates=True, physicsClientId=cid)
         pb.changeDynamics(body, -1, lateralFriction=0.6, activationState=pb.ACTIVATION_STATE_ENABLE_SLEEPING, physicsClientId=cid)
         self.parcels.append(body)
+        self.parcel_rgba[body] = tuple(rgba)
         self.mark_moving()
         return body
 
@@ -163,6 +158,7 @@ class World:
         """Take a parcel out of the world (the conveyor carried it away)."""
         pb.removeBody(body, physicsClientId=self.client_id)
         self.parcels.remove(body)
+        del self.parcel_rgba[body]
 
     def clear_parcels(self) -> None:
         """Remove every parcel."""
@@ -172,6 +168,26 @@ class World:
     def is_parcel(self, body: int) -> bool:
         """True if ``body`` is a parcel of this world."""
         return body in self.parcels
+
+    def parcel_quat(self, body: int) -> tuple[np.ndarray, tuple[float, float, float, float]]:
+        """(position_m, quaternion xyzw) of a parcel."""
+        pos, quat = pb.getBasePositionAndOrientation(body, physicsClientId=self.client_id)
+        return np.array(pos), quat
+
+    def mirror(self, joints_rad: np.ndarray, parcels: dict[int, tuple[np.ndarray, tuple, tuple]]) -> None:
+        """Put this world into another world's state, for rendering only: the arm's
+        joints and each parcel's pose; ``parcels`` maps id -> (position, quat, rgba).
+        Parcels are created in id order after a rebuild, so ids match the source's."""
+        for body in [b for b in self.parcels if b not in parcels]:
+            self.remove_parcel(body)
+        for body in sorted(b for b in parcels if b not in self.parcels):
+            created = self.add_parcel(parcels[body][0], parcels[body][2])
+            if created != body:
+                raise ValueError(f"parcel ids differ from the source world's ({created} != {body}): rebuild first")
+        for body, (pos, quat, _) in parcels.items():
+            pb.resetBasePositionAndOrientation(body, pos, quat, physicsClientId=self.client_id)
+        for j, q in zip(self.arm_joints, joints_rad, strict=True):
+            pb.resetJointState(self.robot_id, j, float(q), 0.0, physicsClientId=self.client_id)
 
     def parcel_pose(self, body: int) -> tuple[np.ndarray, np.ndarray]:
         """(position_m, 3x3 rotation) of a parcel."""

@@ -1,0 +1,252 @@
+"""`pickcell up`: the node graph of N cells as separate processes, run episode by episode.
+
+The venv's stand-in for `ros2 launch pickcell cell.launch.py` (ros2 launch does not
+install from the Python package index): every node is its own process, in namespace
+/cell_i, with its parameters file from params/; the graph is isolated by its own
+ROS_DOMAIN_ID and localhost-only discovery. A driver node resets each cell, collects
+its pick results until the episode ends and summarises it like `pickcell episode`.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import rclpy
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile
+
+from pickcell.conversions import OUTCOME_NAMES
+from pickcell_core.episode import summary
+from pickcell_interfaces.msg import EpisodeEvent, PickResult
+from pickcell_interfaces.srv import ResetScene
+
+ACTORS = ("expert",)
+STOP_GRACE_S = 5.0
+READY_TIMEOUT_S = 60.0
+EPISODE_WATCHDOG_S = 900.0  # a hung graph, not physics: physics is bounded by step counts
+
+
+class GraphError(RuntimeError):
+    """A node of the graph died or the graph did not come up."""
+
+
+def params_dir() -> Path:
+    """The parameter files: params/ of the source tree, or share/pickcell/params installed."""
+    source = Path(__file__).resolve().parents[3] / "params"
+    if source.is_dir():
+        return source
+    from ament_index_python.packages import get_package_share_directory
+
+    return Path(get_package_share_directory("pickcell")) / "params"
+
+
+def isolated_env(domain_id: int) -> dict[str, str]:
+    """Environment of a graph that sees no other graph and no network."""
+    return {**os.environ, "ROS_DOMAIN_ID": str(domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+
+
+@dataclass
+class NodeProcess:
+    """One node running as its own process."""
+
+    cell: int
+    name: str
+    popen: subprocess.Popen
+    log_path: Path
+
+    def describe(self) -> str:
+        """'node of /cell_i'."""
+        return f"{self.name} of /cell_{self.cell}"
+
+    def log_tail(self, lines: int = 8) -> str:
+        """The last lines the node wrote."""
+        text = self.log_path.read_text(errors="replace") if self.log_path.exists() else ""
+        return "\n".join(text.splitlines()[-lines:])
+
+
+@dataclass
+class Graph:
+    """The processes of N cells."""
+
+    cells: int
+    actor: str
+    domain_id: int
+    log_dir: Path
+    record_dir: Path | None = None
+    record_topics: list[str] | None = None
+    processes: list[NodeProcess] = field(default_factory=list)
+
+    def start(self) -> None:
+        """Start every node of every cell."""
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        for cell in range(self.cells):
+            self.spawn(cell, "executor", [])
+            self.spawn(cell, "camera", [])
+            self.spawn(cell, "reward", [])
+            if self.record_dir is not None:
+                extra = ["-p", f"output_dir:={self.record_dir / f'cell_{cell}'}"]
+                if self.record_topics:
+                    extra += ["-p", "topics:=[" + ",".join(self.record_topics) + "]"]
+                self.spawn(cell, "recorder", extra)
+            self.spawn(cell, self.actor, [])
+
+    def spawn(self, cell: int, name: str, args: list[str]) -> NodeProcess:
+        """Start one node process in /cell_<cell> with its parameter file."""
+        exe = Path(sys.executable).with_name(name)
+        params = params_dir() / f"{name}.yaml"
+        cmd = [str(exe), "--ros-args", "-r", f"__ns:=/cell_{cell}", "--params-file", str(params), *args]
+        log_path = self.log_dir / f"cell_{cell}_{name}.log"
+        log = log_path.open("w")
+        popen = subprocess.Popen(cmd, env=isolated_env(self.domain_id), stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        proc = NodeProcess(cell, name, popen, log_path)
+        self.processes.append(proc)
+        return proc
+
+    def check(self) -> None:
+        """GraphError naming the first node that has exited."""
+        for proc in self.processes:
+            code = proc.popen.poll()
+            if code is not None:
+                raise GraphError(f"node {proc.describe()} exited with code {code}:\n{proc.log_tail()}")
+
+    def find(self, cell: int, name: str) -> NodeProcess:
+        """The process of a node."""
+        return next(p for p in self.processes if p.cell == cell and p.name == name)
+
+    def stop(self) -> None:
+        """SIGINT every node, then SIGTERM, then SIGKILL what is left."""
+        for sig, grace in ((signal.SIGINT, STOP_GRACE_S), (signal.SIGTERM, STOP_GRACE_S), (signal.SIGKILL, 1.0)):
+            alive = [p for p in self.processes if p.popen.poll() is None]
+            for p in alive:
+                p.popen.send_signal(sig)
+            deadline = time.monotonic() + grace
+            for p in alive:
+                try:
+                    p.popen.wait(timeout=max(0.0, deadline - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    pass
+
+
+@dataclass
+class CellEpisode:
+    """What the driver has seen of one cell's episode."""
+
+    seed: int
+    mode: str
+    started_s: float
+    results: list[PickResult] = field(default_factory=list)
+    ended: bool = False
+    wall_s: float = 0.0
+
+
+class Driver(Node):
+    """Resets cells and collects their pick results."""
+
+    def __init__(self, cells: int) -> None:
+        super().__init__("pickcell_up")
+        self.reset_clients = [self.create_client(ResetScene, f"/cell_{c}/reset_scene") for c in range(cells)]
+        self.episodes: dict[int, CellEpisode] = {}
+        latched = QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        for c in range(cells):
+            self.create_subscription(PickResult, f"/cell_{c}/pick_result", lambda m, c=c: self.on_result(c, m), QoSProfile(depth=100))
+            self.create_subscription(EpisodeEvent, f"/cell_{c}/episode", lambda m, c=c: self.on_event(c, m), latched)
+        self.episode_ids: dict[int, int] = {}
+
+    def on_result(self, cell: int, msg: PickResult) -> None:
+        ep = self.episodes.get(cell)
+        if ep is not None and msg.episode == self.episode_ids.get(cell):
+            ep.results.append(msg)
+
+    def on_event(self, cell: int, msg: EpisodeEvent) -> None:
+        ep = self.episodes.get(cell)
+        if ep is not None and msg.event == EpisodeEvent.ENDED and msg.episode == self.episode_ids.get(cell) and not ep.ended:
+            ep.ended, ep.wall_s = True, time.perf_counter() - ep.started_s
+
+    def complete(self, cell: int) -> bool:
+        """The episode has ended and all its results are in."""
+        ep = self.episodes[cell]
+        return ep.ended and len(ep.results) >= (ep.results[-1].step + 1 if ep.results else 0)
+
+
+def wait_until(driver: Driver, graph: Graph, condition: Callable[[], bool], timeout_s: float, what: str) -> None:
+    """Spin until ``condition()`` holds; GraphError if a node dies or it takes too long."""
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        graph.check()
+        if time.monotonic() > deadline:
+            raise GraphError(f"timed out after {timeout_s:.0f} s waiting for {what}")
+        rclpy.spin_once(driver, timeout_sec=0.05)
+
+
+def episode_summary(ep: CellEpisode, cell: int, obs_size: int) -> dict:
+    """The summary of one graph episode, in the fields of `pickcell episode --json`."""
+    records = [
+        {
+            "pixel": [r.row, r.col],
+            "outcome": OUTCOME_NAMES[r.outcome],
+            "pick_type": "side" if r.pick_type == PickResult.SIDE else "top",
+            "accuracy_error_m": None if r.accuracy_error_m != r.accuracy_error_m else round(r.accuracy_error_m, 5),
+            "parcel_id": r.parcel_id,
+            "reward": round(r.task_reward, 6),
+            "sim_steps": r.sim_steps,
+        }
+        for r in sorted(ep.results, key=lambda r: r.step)
+    ]
+    info = {"cell": cell, "seed": ep.seed, "mode": ep.mode, "obs_size": obs_size, "render_path": "fast"}
+    parcels_left = ep.results[-1].parcels_left if ep.results else 42
+    return summary(info, records, parcels_left, ep.wall_s, sum(r.sim_steps for r in ep.results))
+
+
+def run(
+    graph: Graph,
+    episodes: int,
+    seed: int,
+    mode: str,
+    obs_size: int,
+    on_summary: Callable[[dict], None],
+    on_result: Callable[[int, PickResult], None] | None = None,
+) -> None:
+    """Start the graph, run ``episodes`` episodes on every cell, report each summary, stop."""
+    rclpy.init(args=None, domain_id=graph.domain_id)
+    driver = Driver(graph.cells)
+    try:
+        graph.start()
+        for c, client in enumerate(driver.reset_clients):
+            wait_until(driver, graph, client.service_is_ready, READY_TIMEOUT_S, f"/cell_{c}/reset_scene")
+        for episode in range(episodes):
+            futures = {}
+            for c, client in enumerate(driver.reset_clients):
+                ep_seed = seed + episode * graph.cells + c
+                driver.episodes[c] = CellEpisode(ep_seed, mode, time.perf_counter())
+                futures[c] = client.call_async(ResetScene.Request(seed=ep_seed, mode=mode))
+            for c, future in futures.items():
+                wait_until(driver, graph, future.done, READY_TIMEOUT_S, f"/cell_{c}/reset_scene to answer")
+                answer = future.result()
+                if not answer.success:
+                    raise GraphError(f"/cell_{c} refused the reset: {answer.message}")
+                driver.episode_ids[c] = answer.episode
+            seen = dict.fromkeys(futures, 0)
+
+            def all_done(cells=tuple(futures), seen=seen) -> bool:
+                for c in cells:
+                    new = driver.episodes[c].results[seen[c] :]
+                    for r in new:
+                        if on_result:
+                            on_result(c, r)
+                    seen[c] += len(new)
+                return all(driver.complete(c) for c in cells)
+
+            wait_until(driver, graph, all_done, EPISODE_WATCHDOG_S, f"episode {episode} to end")
+            for c in futures:
+                on_summary(episode_summary(driver.episodes[c], c, obs_size))
+    finally:
+        graph.stop()
+        driver.destroy_node()
+        rclpy.try_shutdown()

@@ -1,0 +1,117 @@
+"""recorder: writes chosen topics into rosbag2 directories (MCAP), one per episode.
+
+Subscribes to each topic in ``topics`` as soon as it appears in the graph (serialised,
+with the publishers' reliability), and writes ``output_dir/episode_NNNN_seed_S/``: a
+rosbag2 directory opened at each episode's start and closed at its end, so a crash
+loses at most the episode in progress. Stops cleanly on SIGINT/SIGTERM.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ament_index_python.packages import get_package_share_directory
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.time import Time
+
+from pickcell import runtime
+from pickcell.params import Param, ParameterError, declare_all
+from pickcell_core.data.bags import BagWriter, pickcell_typestore
+from pickcell_interfaces.msg import EpisodeEvent
+
+PARAMS = (
+    Param("output_dir", "", "Folder for the episode bags (required); each episode gets a new sub-folder"),
+    Param(
+        "topics",
+        ["camera/color/image_raw", "camera/color/camera_info", "pick_result", "episode"],
+        "Topics to record, relative to the node's namespace",
+    ),
+    Param("close_delay_s", 1.0, "After an episode ends, wait this long for its last messages, s", 0.0, 60.0),
+)
+PENDING_NS = 2_000_000_000
+LATCHED = QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class RecorderNode(Node):
+    """Records episodes of one cell."""
+
+    def __init__(self) -> None:
+        super().__init__("recorder")
+        p = declare_all(self, PARAMS)
+        if not p["output_dir"]:
+            raise ParameterError("parameter 'output_dir' of node 'recorder' is empty: say where to write the bags")
+        self.output_dir = Path(p["output_dir"])
+        self.output_dir.mkdir(parents=True, exist_ok=True)
+        self.close_delay_s = p["close_delay_s"]
+        self.topics = [self.resolve_topic_name(t) for t in p["topics"]]
+        self.typestore = pickcell_typestore([Path(get_package_share_directory("pickcell_interfaces")) / "msg"])
+        self.bag: BagWriter | None = None
+        self.close_timer = None
+        self.subscribed: dict[str, str] = {}  # topic -> type
+        self.pending: list[tuple[str, str, int, bytes]] = []
+        self.create_subscription(EpisodeEvent, "episode", self.on_episode, LATCHED)
+        self.create_timer(0.2, self.subscribe_new_topics)
+
+    def subscribe_new_topics(self) -> None:
+        """Subscribe to the wanted topics that have appeared since the last look."""
+        for topic, types in self.get_topic_names_and_types():
+            if topic not in self.topics or topic in self.subscribed:
+                continue
+            msgtype = types[0]
+            package, _, name = msgtype.split("/")
+            module = __import__(f"{package}.msg", fromlist=[name])
+            publishers = self.get_publishers_info_by_topic(topic)
+            best_effort = any(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for i in publishers)
+            latched = all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in publishers) and publishers
+            qos = QoSProfile(
+                depth=100,
+                reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
+                durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+            )
+            self.create_subscription(
+                getattr(module, name), topic, lambda raw, t=topic, m=msgtype: self.on_message(t, m, raw), qos, raw=True
+            )
+            self.subscribed[topic] = msgtype
+            self.get_logger().info(f"recording {topic} [{msgtype}]")
+
+    def on_message(self, topic: str, msgtype: str, raw: bytes) -> None:
+        now_ns = self.get_clock().now().nanoseconds
+        if self.bag is not None:
+            self.bag.write(topic, msgtype, now_ns, raw)
+        else:  # between episodes: keep the last moments, the next episode may claim them
+            self.pending = [m for m in self.pending if m[2] > now_ns - PENDING_NS] + [(topic, msgtype, now_ns, raw)]
+
+    def on_episode(self, msg: EpisodeEvent) -> None:
+        if msg.event == EpisodeEvent.STARTED:
+            self.close_bag()
+            path = self.output_dir / f"episode_{msg.episode:04d}_seed_{msg.seed}"
+            self.bag = BagWriter(path, self.typestore)
+            started_ns = Time.from_msg(msg.header.stamp).nanoseconds
+            for topic, msgtype, stamp_ns, raw in self.pending:  # arrived before this event did
+                if stamp_ns >= started_ns:
+                    self.bag.write(topic, msgtype, stamp_ns, raw)
+            self.pending = []
+            self.get_logger().info(f"episode {msg.episode} (seed {msg.seed}, {msg.mode}) -> {path}")
+        elif msg.event == EpisodeEvent.ENDED and self.bag is not None:
+            self.close_timer = self.create_timer(self.close_delay_s, self.close_bag)
+
+    def close_bag(self) -> None:
+        """Finish the bag in progress, if any."""
+        if self.close_timer is not None:
+            self.destroy_timer(self.close_timer)
+            self.close_timer = None
+        if self.bag is not None:
+            self.bag.close()
+            self.get_logger().info(f"closed {self.bag.path}: {self.bag.counts}")
+            self.bag = None
+
+    def destroy_node(self) -> None:
+        """Close the bag in progress before going (SIGINT/SIGTERM)."""
+        self.close_bag()
+        super().destroy_node()
+
+
+def main() -> None:
+    """ros2 run pickcell recorder"""
+    runtime.run(RecorderNode)

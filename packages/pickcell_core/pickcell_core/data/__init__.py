@@ -1,0 +1,1 @@
+"""Recorded data: rosbag2 directories of observations and demonstrations."""

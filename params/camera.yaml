@@ -1,0 +1,7 @@
+# Parameters of the camera node (`ros2 run pickcell camera --ros-args --params-file params/camera.yaml`).
+# Every parameter the node declares, with the paper's values; `/**/` matches any namespace.
+/**/camera:
+  ros__parameters:
+    obs_size: 160                           # observation side, pixels (paper: 160)
+    render_path: fast                       # fast (crop only) | full (720x1280, crop, resize)
+    frame_id: camera_color_optical_frame    # REP 103 optical frame of the images

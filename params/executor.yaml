@@ -1,0 +1,5 @@
+# Parameters of the executor node (owns the cell's physics world and runs the picks).
+/**/executor:
+  ros__parameters:
+    obs_size: 160                           # as the camera's
+    capture_timeout_s: 10.0                 # wait this long for the camera's frame, s
