@@ -1,0 +1,225 @@
+"""The cell as a node graph: every node in its own process over real DDS (no mocks)."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+from builtin_interfaces.msg import Time
+from rclpy.action import ActionClient, get_action_names_and_types
+from sensor_msgs.msg import Image
+
+from pickcell import bringup
+from pickcell_core.data.bags import pickcell_typestore, read_messages
+from pickcell_core.episode import run_episode
+from pickcell_core.sim.cell import PickingCell
+from pickcell_interfaces.action import ExecutePick
+from pickcell_interfaces.msg import EpisodeEvent, PickResult
+from pickcell_interfaces.srv import ResetScene
+
+from .conftest import BIN, free_domain_id, spin_until
+
+ROOT = Path(__file__).resolve().parents[2]
+NS = "/cell_0"
+EXPECTED_TOPICS = {
+    f"{NS}/camera/color/image_raw": "sensor_msgs/msg/Image",
+    f"{NS}/camera/color/camera_info": "sensor_msgs/msg/CameraInfo",
+    f"{NS}/camera/depth/image_raw": "sensor_msgs/msg/Image",
+    f"{NS}/camera/depth/camera_info": "sensor_msgs/msg/CameraInfo",
+    f"{NS}/camera/segmentation/image_raw": "sensor_msgs/msg/Image",
+    f"{NS}/parcel_poses": "pickcell_interfaces/msg/ParcelPoses",
+    f"{NS}/joint_states": "sensor_msgs/msg/JointState",
+    f"{NS}/pick_result": "pickcell_interfaces/msg/PickResult",
+    f"{NS}/episode": "pickcell_interfaces/msg/EpisodeEvent",
+}
+EXPECTED_SERVICES = {
+    f"{NS}/reset_scene": "pickcell_interfaces/srv/ResetScene",
+    f"{NS}/camera/render_scene": "pickcell_interfaces/srv/RenderScene",
+    f"{NS}/camera/capture": "std_srvs/srv/Trigger",
+    f"{NS}/compute_reward": "pickcell_interfaces/srv/ComputeReward",
+}
+
+
+def test_graph_has_every_node_topic_service_and_action(graph):
+    g, probe = graph
+
+    def complete() -> bool:
+        nodes = {f"{ns}/{n}" for n, ns in probe.get_node_names_and_namespaces()}
+        topics = dict(probe.get_topic_names_and_types())
+        services = dict(probe.get_service_names_and_types())
+        return (
+            {f"{NS}/{n}" for n in ("executor", "camera", "expert", "reward", "recorder")} <= nodes
+            and all(topics.get(t) == [ty] for t, ty in EXPECTED_TOPICS.items())
+            and all(services.get(s) == [ty] for s, ty in EXPECTED_SERVICES.items())
+            and (f"{NS}/execute_pick", ["pickcell_interfaces/action/ExecutePick"]) in get_action_names_and_types(probe)
+        )
+
+    spin_until(probe, complete, graph=g)
+
+
+def reset(probe, seed: int, mode: str = "side") -> int:
+    client = probe.create_client(ResetScene, f"{NS}/reset_scene")
+    spin_until(probe, client.service_is_ready)
+    future = client.call_async(ResetScene.Request(seed=seed, mode=mode))
+    spin_until(probe, future.done)
+    assert future.result().success, future.result().message
+    return future.result().episode
+
+
+def test_expert_episode_through_the_graph_matches_in_process_and_is_recorded(graph):
+    g, probe = graph
+    results: list[PickResult] = []
+    ended: list[EpisodeEvent] = []
+    probe.create_subscription(PickResult, f"{NS}/pick_result", results.append, 100)
+    from rclpy.qos import DurabilityPolicy, QoSProfile
+
+    probe.create_subscription(EpisodeEvent, f"{NS}/episode", lambda m: ended.append(m) if m.event == m.ENDED else None,
+                              QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL))  # fmt: skip
+    episode = reset(probe, seed=3)
+    spin_until(probe, lambda: any(e.episode == episode for e in ended) and len([r for r in results if r.episode == episode]) >= 42, 300, g)
+    graph_picks = [(r.row, r.col, r.outcome) for r in results if r.episode == episode]
+
+    cell = PickingCell()
+    local = run_episode(cell, "expert", 3, "side")
+    cell.close()
+    codes = {"success": PickResult.SUCCESS}
+    assert [(a["pixel"][0], a["pixel"][1], codes.get(a["outcome"], -1)) for a in local["per_attempt"]] == graph_picks
+
+    time.sleep(2.0)  # the recorder closes an ended episode's bag after close_delay_s
+    bag = g.record_dir / "cell_0" / f"episode_{episode:04d}_seed_3"
+    store = pickcell_typestore([ROOT / "msgs_schema" / "pickcell_interfaces" / "msg"])
+    frames = [m for t, _, m in read_messages(bag, store) if t == f"{NS}/camera/color/image_raw"]
+    picks = [m for t, _, m in read_messages(bag, store) if t == f"{NS}/pick_result"]
+    assert len(picks) == 42 and len(frames) == len(picks) + 1
+    assert frames[0].encoding == "rgb8" and (frames[0].height, frames[0].width) == (160, 160)
+
+    from mcap.reader import make_reader  # an independent reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    with next(bag.glob("*.mcap")).open("rb") as f:
+        topics = [channel.topic for _, channel, _, _ in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages()]
+    assert topics.count(f"{NS}/camera/color/image_raw") == 43 and topics.count(f"{NS}/pick_result") == 42
+
+
+def latest_frame_stamp(probe) -> Time:
+    got = []
+    from rclpy.qos import qos_profile_sensor_data
+
+    sub = probe.create_subscription(Image, f"{NS}/camera/depth/image_raw", got.append, qos_profile_sensor_data)
+    from std_srvs.srv import Trigger
+
+    client = probe.create_client(Trigger, f"{NS}/camera/capture")
+    spin_until(probe, client.service_is_ready)
+    future = client.call_async(Trigger.Request())
+    spin_until(probe, lambda: future.done() and got)
+    probe.destroy_subscription(sub)
+    return got[-1].header.stamp
+
+
+def send_goal(probe, row: float, col: float, stamp: Time) -> ExecutePick.Result:
+    client = ActionClient(probe, ExecutePick, f"{NS}/execute_pick")
+    spin_until(probe, client.server_is_ready)
+    goal = ExecutePick.Goal(row=row, col=col, frame_stamp=stamp)
+    sent = client.send_goal_async(goal)
+    spin_until(probe, sent.done)
+    result = sent.result().get_result_async()
+    spin_until(probe, result.done)
+    client.destroy()
+    return result.result().result
+
+
+def test_bad_goals_are_rejected_with_a_reason_and_nothing_moves(graph):
+    g, probe = graph
+    os.kill(g.find(0, "expert").popen.pid, signal.SIGSTOP)  # the actor must not act meanwhile
+    try:
+        reset(probe, seed=5)
+        results = []
+        probe.create_subscription(PickResult, f"{NS}/pick_result", results.append, 100)
+        stamp = latest_frame_stamp(probe)
+        for row, col, reason in [(160.0, 3.0, "not a pixel"), (math.nan, 3.0, "not a pixel"), (2.5, 3.0, "not a pixel")]:
+            r = send_goal(probe, row, col, stamp)
+            assert r.outcome == PickResult.REJECTED and reason in r.message and r.parcels_left == 42
+        old = Time(sec=stamp.sec - 1, nanosec=stamp.nanosec)
+        r = send_goal(probe, 40.0, 80.0, old)
+        assert r.outcome == PickResult.REJECTED and "stale frame" in r.message
+        spin_until(probe, lambda: True)
+        assert not results  # no attempt happened
+    finally:
+        os.kill(g.find(0, "expert").popen.pid, signal.SIGCONT)
+
+
+def test_bad_image_on_the_actor_input_is_logged_and_dropped(graph):
+    g, probe = graph
+    from rclpy.qos import qos_profile_sensor_data
+
+    pub = probe.create_publisher(Image, f"{NS}/camera/color/image_raw", qos_profile_sensor_data)
+    expert = g.find(0, "expert")
+    bad = (
+        Image(height=10, width=10, encoding="rgb8", step=30, data=bytes(300)),
+        Image(height=160, width=160, encoding="mono8", step=160, data=bytes(25600)),
+    )
+
+    def logged() -> bool:
+        for msg in bad:  # best effort: publish until the actor has seen both
+            pub.publish(msg)
+        text = expert.log_path.read_text()
+        return "dropped rgb image: image is 10x10" in text and "'mono8'" in text
+
+    spin_until(probe, logged, graph=g)
+    assert expert.popen.poll() is None
+
+
+def test_killed_actor_leaves_the_cell_running_and_a_restarted_one_continues(graph):
+    g, probe = graph
+    results = []
+    probe.create_subscription(PickResult, f"{NS}/pick_result", results.append, 100)
+    episode = reset(probe, seed=6)
+    spin_until(probe, lambda: len([r for r in results if r.episode == episode]) >= 5, 120, g)
+    expert = g.find(0, "expert")
+    expert.popen.send_signal(signal.SIGKILL)
+    expert.popen.wait()
+    g.processes.remove(expert)
+    time.sleep(1.0)
+    assert g.find(0, "executor").popen.poll() is None and g.find(0, "camera").popen.poll() is None
+    done_before = len([r for r in results if r.episode == episode])
+    g.spawn(0, "expert", [])
+    spin_until(probe, lambda: len([r for r in results if r.episode == episode]) >= 42, 300, g)
+    steps = [r.step for r in results if r.episode == episode]
+    assert steps == list(range(42)) and done_before < 42  # continued, nothing repeated or lost
+    assert results[-1].picked >= 41
+
+
+def test_unknown_or_out_of_range_parameter_stops_the_node_with_its_name(tmp_path):
+    env = bringup.isolated_env(free_domain_id())
+    proc = subprocess.run([str(BIN / "reward"), "--ros-args", "-p", "lambda_one:=2.0"], env=env, capture_output=True, text=True, timeout=60)
+    assert proc.returncode != 0 and "lambda_one" in proc.stderr
+    proc = subprocess.run([str(BIN / "camera"), "--ros-args", "-p", "obs_size:=4"], env=env, capture_output=True, text=True, timeout=60)
+    assert proc.returncode != 0 and "obs_size" in proc.stderr
+    proc = subprocess.run(
+        [str(BIN / "camera"), "--ros-args", "-p", "render_path:=gpu"], env=env, capture_output=True, text=True, timeout=60
+    )
+    assert proc.returncode != 0 and "render_path" in proc.stderr and "fast" in proc.stderr
+
+
+@pytest.mark.slow
+def test_two_cells_run_side_by_side_with_independent_scores(tmp_path):
+    proc = subprocess.run(
+        [str(BIN / "pickcell"), "up", "--cells", "2", "--episodes", "1", "--seed", "10", "--mode", "side_top", "--json",
+         "--log-dir", str(tmp_path), "--domain-id", str(free_domain_id() + 1)],
+        capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    summaries = [json.loads(line) for line in proc.stdout.splitlines() if line.startswith("{")]
+    assert sorted((s["cell"], s["seed"]) for s in summaries) == [(0, 10), (1, 11)]
+    for s in summaries:
+        cell = PickingCell()
+        local = run_episode(cell, "expert", s["seed"], "side_top")
+        cell.close()
+        assert [a["pixel"] for a in s["per_attempt"]] == [a["pixel"] for a in local["per_attempt"]]
+        assert s["picked"] == local["picked"] and s["outcomes"] == local["outcomes"]
