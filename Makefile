@@ -14,7 +14,7 @@ COLCON_ENV := AMENT_PREFIX_PATH=$(CURDIR)/$(VENV) CMAKE_PREFIX_PATH=$(CURDIR)/$(
 
 .PHONY: setup demo test lint bench clean
 
-setup: $(VENV)/.deps $(VENV)/.packages install/.built
+setup: $(VENV)/.deps $(VENV)/.packages install/.built $(VENV)/.tools
 
 $(VENV)/.deps: requirements.txt
 	@$(PYTHON) -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))' || { echo "pickcell needs Python 3.11 (PYTHON=$(PYTHON))"; exit 1; }
@@ -33,6 +33,13 @@ install/.built: $(VENV)/.deps $(PKG_FILES) $(IFACE_FILES)
 		--build-base build --install-base install --event-handlers console_cohesion- summary- \
 		--cmake-args -DPython3_EXECUTABLE=$(CURDIR)/$(BIN)/python -DBUILD_TESTING=OFF
 	$(BIN)/python tools/link_workspace.py install
+	touch $@
+
+# docker-compose (Debian's package) validates docker/compose.yaml without a Docker engine.
+$(VENV)/.tools: $(VENV)/.deps
+	command -v docker-compose >/dev/null || { [ "$$(id -u)" = 0 ] && apt-get update -qq && \
+		DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends docker-compose >/dev/null; } || \
+		echo "docker-compose is not installed (needs root): the compose file test will be skipped"
 	touch $@
 
 demo: setup

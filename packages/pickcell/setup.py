@@ -1,5 +1,7 @@
 """pickcell: ROS 2 nodes and the command line; an ament_python package that also installs with pip."""
 
+import glob
+
 from setuptools import find_packages, setup
 
 PACKAGE = "pickcell"
@@ -11,6 +13,8 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/launch", glob.glob("launch/*.launch.py")),
+        (f"share/{PACKAGE}/params", glob.glob("params/*.yaml")),
     ],
     install_requires=["setuptools"],
     zip_safe=False,

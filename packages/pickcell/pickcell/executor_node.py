@@ -100,6 +100,8 @@ class ExecutorNode(Node):
         """Run one pick attempt, or reject the goal with a reason."""
         goal = goal_handle.request
         with self.lock:
+            with self.frame_arrived:  # the goal's frame may still be on its way to us
+                self.frame_arrived.wait_for(lambda: self.latest_stamp is not None and self.latest_stamp == goal.frame_stamp, timeout=0.5)
             reason = self.refusal(goal)
             if reason:
                 goal_handle.abort()
@@ -149,8 +151,8 @@ class ExecutorNode(Node):
 
     # --- outputs -------------------------------------------------------------------
     def capture(self) -> None:
-        """Have the camera render the world as it is now (the arm is out of view) and
-        wait until that frame's depth arrives."""
+        """Have the camera render the world as it is now (the arm is out of view); its
+        depth frame arrives through the subscription before the next goal is checked."""
         if not self.render_client.wait_for_service(timeout_sec=self.capture_timeout_s):
             self.get_logger().error("camera/render_scene is not available: no new frame")
             return
@@ -164,10 +166,6 @@ class ExecutorNode(Node):
         answer = self.render_client.call(request)
         if not answer.success:
             self.get_logger().error(f"the camera did not render: {answer.message}")
-            return
-        with self.frame_arrived:
-            if not self.frame_arrived.wait_for(lambda: self.latest_stamp == answer.stamp, timeout=self.capture_timeout_s):
-                self.get_logger().error("the camera's depth frame did not arrive")
 
     def publish_joints(self) -> None:
         """sensor_msgs/JointState of the arm now."""

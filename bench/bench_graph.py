@@ -1,0 +1,67 @@
+"""Wall seconds per expert episode through the node graph next to in-process; one JSON object.
+
+Both are measured in the same run on the same seeds: `run_episode` on a PickingCell
+(in-process) and `pickcell up` (executor, camera, expert, reward as separate processes
+over DDS), reset included in both. Target: graph / in-process <= 1.2.
+
+    .venv/bin/python bench/bench_graph.py [--episodes 3] [--mode side]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import tempfile
+from pathlib import Path
+
+from pickcell import bringup
+from pickcell_core.episode import run_episode
+from pickcell_core.sim import constants as C
+from pickcell_core.sim.cell import PickingCell
+
+TARGET_RATIO = 1.2
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--episodes", type=int, default=3)
+    parser.add_argument("--mode", default="side", choices=C.MODES)
+    args = parser.parse_args()
+
+    cell = PickingCell()
+    local = [run_episode(cell, "expert", seed, args.mode) for seed in range(args.episodes)]
+    cell.close()
+
+    summaries = []
+    with tempfile.TemporaryDirectory() as logs:
+        graph = bringup.Graph(cells=1, actor="expert", domain_id=150 + os.getpid() % 50, log_dir=Path(logs))
+        bringup.run(graph, args.episodes, 0, args.mode, C.DEFAULT_OBS_SIZE_PX, summaries.append)
+
+    local_s = statistics.median(e["wall_s"] for e in local)
+    graph_s = statistics.median(e["wall_s"] for e in summaries)
+    print(
+        json.dumps(
+            {
+                "bench": "graph",
+                "mode": args.mode,
+                "episodes": args.episodes,
+                "in_process_wall_s": [e["wall_s"] for e in local],
+                "graph_wall_s": [e["wall_s"] for e in summaries],
+                "in_process_wall_s_median": round(local_s, 3),
+                "graph_wall_s_median": round(graph_s, 3),
+                "ratio": round(graph_s / local_s, 3),
+                "same_picks": [
+                    [(x["pixel"], x["outcome"]) for x in a["per_attempt"]] == [(x["pixel"], x["outcome"]) for x in b["per_attempt"]]
+                    for a, b in zip(local, summaries, strict=True)
+                ],
+                "target_ratio": TARGET_RATIO,
+                "target_met": graph_s / local_s <= TARGET_RATIO,
+            }
+        )
+    )
+
+
+if __name__ == "__main__":
+    main()

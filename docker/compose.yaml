@@ -1,0 +1,26 @@
+# One picking cell, one container per node (ros2 run pickcell <node>), sharing the host's
+# IPC namespace so Fast DDS can use shared memory for the images between containers.
+x-node: &node
+  image: pickcell:jazzy
+  build:
+    context: ..
+    dockerfile: docker/Dockerfile
+  network_mode: host
+  ipc: host
+  environment:
+    ROS_DOMAIN_ID: "${ROS_DOMAIN_ID:-42}"
+    ROS_AUTOMATIC_DISCOVERY_RANGE: LOCALHOST
+
+services:
+  executor:
+    <<: *node
+    command: ["ros2", "run", "pickcell", "executor", "--ros-args", "-r", "__ns:=/cell_0", "--params-file", "/ws/src/params/executor.yaml"]
+  camera:
+    <<: *node
+    command: ["ros2", "run", "pickcell", "camera", "--ros-args", "-r", "__ns:=/cell_0", "--params-file", "/ws/src/params/camera.yaml"]
+  reward:
+    <<: *node
+    command: ["ros2", "run", "pickcell", "reward", "--ros-args", "-r", "__ns:=/cell_0", "--params-file", "/ws/src/params/reward.yaml"]
+  expert:
+    <<: *node
+    command: ["ros2", "run", "pickcell", "expert", "--ros-args", "-r", "__ns:=/cell_0", "--params-file", "/ws/src/params/expert.yaml"]

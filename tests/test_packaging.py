@@ -1,0 +1,60 @@
+"""What a ROS 2 Jazzy install needs: launch file, installed share/ files, docker/ (lint and config)."""
+
+from __future__ import annotations
+
+import ast
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+NODES = ("executor", "camera", "reward", "expert", "recorder")
+
+
+def test_launch_file_starts_every_cell_node_with_its_params():
+    tree = ast.parse((ROOT / "packages/pickcell/launch/cell.launch.py").read_text())
+    nodes = next(n for n in ast.walk(tree) if isinstance(n, ast.Assign) and getattr(n.targets[0], "id", "") == "NODES")
+    names = ast.literal_eval(nodes.value)
+    assert set(names) == {"executor", "camera", "reward", "expert"}
+    installed = ROOT / "install/pickcell/share/pickcell"
+    assert (installed / "launch/cell.launch.py").is_file()
+    for name in names:
+        assert (installed / "params" / f"{name}.yaml").is_file()
+        assert (ROOT / "install/pickcell/lib/pickcell" / name).is_file()  # where `ros2 run` looks
+
+
+@pytest.mark.parametrize("node", NODES)
+def test_params_file_sets_exactly_the_declared_parameters(node):
+    module = __import__(f"pickcell.{node}_node", fromlist=["PARAMS"])
+    declared = {p.name: p for p in module.PARAMS}
+    data = yaml.safe_load((ROOT / "params" / f"{node}.yaml").read_text())
+    values = data[f"/**/{node}"]["ros__parameters"]
+    assert set(values) == set(declared)
+    for name, value in values.items():
+        p = declared[name]
+        assert type(value) is type(p.default) or (isinstance(p.default, list) and isinstance(value, list)), name
+        if p.low is not None:
+            assert p.low <= value <= p.high, name
+
+
+def test_dockerfile_passes_hadolint():
+    hadolint = Path(sys.executable).with_name("hadolint")
+    proc = subprocess.run([str(hadolint), str(ROOT / "docker/Dockerfile")], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+
+
+@pytest.mark.skipif(
+    shutil.which("docker-compose") is None, reason="Debian's docker-compose is not installed (make setup installs it as root)"
+)
+def test_compose_file_is_valid_and_has_one_service_per_node():
+    proc = subprocess.run(["docker-compose", "-f", str(ROOT / "docker/compose.yaml"), "config"], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    services = yaml.safe_load(proc.stdout)["services"]
+    assert set(services) == {"executor", "camera", "reward", "expert"}
+    for name, service in services.items():
+        assert service["command"][:4] == ["ros2", "run", "pickcell", name]
+        assert service["ipc"] == "host"
