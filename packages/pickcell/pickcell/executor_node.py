@@ -17,7 +17,7 @@ import threading
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point
 from rclpy.action import ActionServer
-from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import Image, JointState
@@ -55,16 +55,22 @@ class ExecutorNode(Node):
         self.frame_arrived = threading.Condition()
         self.latest_stamp: Time | None = None
         self.latest_xyz = None
-        group = ReentrantCallbackGroup()
         self.joint_pub = self.create_publisher(JointState, "joint_states", 10)
         self.result_pub = self.create_publisher(PickResult, "pick_result", QoSProfile(depth=100))
         self.episode_pub = self.create_publisher(EpisodeEvent, "episode", LATCHED)
-        self.render_client = self.create_client(RenderScene, "camera/render_scene", callback_group=group)
-        self.depth_sub = self.create_subscription(
-            Image, "camera/depth/image_raw", self.on_depth, qos_profile_sensor_data, callback_group=group
-        )
-        self.reset_srv = self.create_service(ResetScene, "reset_scene", self.on_reset, callback_group=group)
-        self.action_server = ActionServer(self, ExecutePick, "execute_pick", execute_callback=self.on_execute, callback_group=group)
+        self.reset_srv = self.create_service(ResetScene, "reset_scene", self.on_reset)
+        self.action_server = ActionServer(self, ExecutePick, "execute_pick", execute_callback=self.on_execute)
+        # The camera side runs on a node of its own, spun by its own thread: a pick blocks
+        # this node's (single-threaded) executor, while frames and render answers keep
+        # arriving. (rclpy's multi-threaded executor would poll the running pick and
+        # take the GIL from the physics.)
+        self.io_node = Node("executor_camera_io", context=self.context)
+        self.render_client = self.io_node.create_client(RenderScene, "camera/render_scene")
+        self.depth_sub = self.io_node.create_subscription(Image, "camera/depth/image_raw", self.on_depth, qos_profile_sensor_data)
+        self.io_executor = SingleThreadedExecutor(context=self.context)
+        self.io_executor.add_node(self.io_node)
+        self.io_thread = threading.Thread(target=self.io_executor.spin, daemon=True)
+        self.io_thread.start()
         self.get_logger().info("executor up: waiting for reset_scene")
 
     # --- inputs --------------------------------------------------------------------
@@ -97,7 +103,7 @@ class ExecutorNode(Node):
         return response
 
     def on_execute(self, goal_handle) -> ExecutePick.Result:
-        """Run one pick attempt, or reject the goal with a reason."""
+        """Check the goal, pick, capture the next frame, report; the action's result."""
         goal = goal_handle.request
         with self.lock:
             with self.frame_arrived:  # the goal's frame may still be on its way to us
@@ -203,6 +209,12 @@ class ExecutorNode(Node):
             done=self.cell.done,
         )
 
+    def destroy_node(self) -> None:
+        """Stop the camera-side thread, then this node."""
+        self.io_executor.shutdown()
+        self.io_node.destroy_node()
+        super().destroy_node()
+
 
 def stamp_text(stamp: Time) -> str:
     """A stamp as 'sec.nanosec'."""
@@ -211,4 +223,4 @@ def stamp_text(stamp: Time) -> str:
 
 def main() -> None:
     """ros2 run pickcell executor"""
-    runtime.run(ExecutorNode, threads=4)
+    runtime.run(ExecutorNode)
