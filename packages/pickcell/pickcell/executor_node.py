@@ -54,6 +54,8 @@ class ExecutorNode(Node):
         self.lock = threading.Lock()  # one reset or pick at a time
         self.frame_arrived = threading.Condition()
         self.latest_stamp: Time | None = None
+        self.rendered = threading.Event()  # the camera has answered the last render request
+        self.first_valid_stamp: Time | None = None  # the frame rendered after the last change
         self.latest_xyz = None
         self.joint_pub = self.create_publisher(JointState, "joint_states", 10)
         self.result_pub = self.create_publisher(PickResult, "pick_result", QoSProfile(depth=100))
@@ -106,6 +108,7 @@ class ExecutorNode(Node):
         """Check the goal, pick, capture the next frame, report; the action's result."""
         goal = goal_handle.request
         with self.lock:
+            self.rendered.wait(timeout=self.capture_timeout_s)  # the frame of the world as it is now
             with self.frame_arrived:  # the goal's frame may still be on its way to us
                 self.frame_arrived.wait_for(lambda: self.latest_stamp is not None and self.latest_stamp == goal.frame_stamp, timeout=0.5)
             reason = self.refusal(goal)
@@ -151,14 +154,16 @@ class ExecutorNode(Node):
             if not math.isfinite(v) or not v.is_integer() or not 0 <= v < self.obs_size:
                 return f"pick {name} = {v} is not a pixel: expected an integer in [0, {self.obs_size - 1}]"
         latest = "none" if self.latest_stamp is None else stamp_text(self.latest_stamp)
-        if stamp_text(goal.frame_stamp) != latest:
-            return f"stale frame: the goal was chosen on frame {stamp_text(goal.frame_stamp)}, the latest is {latest}"
+        chosen_on = stamp_text(goal.frame_stamp)
+        if chosen_on != latest or self.first_valid_stamp is None or stamp_key(goal.frame_stamp) < stamp_key(self.first_valid_stamp):
+            return f"stale frame: the goal was chosen on frame {chosen_on}, the world's latest frame is {latest}"
         return ""
 
     # --- outputs -------------------------------------------------------------------
     def capture(self) -> None:
-        """Have the camera render the world as it is now (the arm is out of view); its
-        depth frame arrives through the subscription before the next goal is checked."""
+        """Have the camera render the world as it is now (the arm is out of view), without
+        waiting: its depth frame arrives through the subscription before the next goal,
+        chosen on that frame, is checked."""
         if not self.render_client.wait_for_service(timeout_sec=self.capture_timeout_s):
             self.get_logger().error("camera/render_scene is not available: no new frame")
             return
@@ -169,9 +174,17 @@ class ExecutorNode(Node):
             request.poses.append(pose_msg(*world.parcel_quat(body)))
             r, g, b, a = world.parcel_rgba[body]
             request.colors.append(ColorRGBA(r=r, g=g, b=b, a=a))
-        answer = self.render_client.call(request)
+        self.rendered.clear()
+        self.render_client.call_async(request).add_done_callback(self.on_rendered)
+
+    def on_rendered(self, future) -> None:
+        """The camera's answer to a render request (its frame comes by topic): frames
+        older than this one show the world as it was before the last change."""
+        answer = future.result()
         if not answer.success:
             self.get_logger().error(f"the camera did not render: {answer.message}")
+        self.first_valid_stamp = answer.stamp
+        self.rendered.set()
 
     def publish_joints(self) -> None:
         """sensor_msgs/JointState of the arm now."""
@@ -214,6 +227,11 @@ class ExecutorNode(Node):
         self.io_executor.shutdown()
         self.io_node.destroy_node()
         super().destroy_node()
+
+
+def stamp_key(stamp: Time) -> tuple[int, int]:
+    """A stamp, ordered."""
+    return stamp.sec, stamp.nanosec
 
 
 def stamp_text(stamp: Time) -> str:

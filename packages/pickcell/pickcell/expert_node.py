@@ -43,7 +43,6 @@ class ExpertNode(Node):
         self.frames: dict[tuple[int, int], dict] = {}  # stamp -> parts received so far
         self.episode: EpisodeEvent | None = None
         self.acted_on: tuple[int, int] | None = None
-        self.goal_in_flight = False
         for part, (topic, encoding) in INPUTS.items():
             callback = functools.partial(self.on_image, part=part, encoding=encoding)
             self.create_subscription(Image, topic, callback, qos_profile_sensor_data)
@@ -86,8 +85,9 @@ class ExpertNode(Node):
         self.act()
 
     def act(self) -> None:
-        """Send a goal for the newest complete frame, once, while an episode runs."""
-        if self.goal_in_flight or self.episode is None or self.episode.event != EpisodeEvent.STARTED or not self.frames:
+        """Send a goal for the newest complete frame, once, while an episode runs (a new
+        frame comes only once the arm is out of view, i.e. after the last pick)."""
+        if self.episode is None or self.episode.event != EpisodeEvent.STARTED or not self.frames:
             return
         key = max(self.frames)
         parts = self.frames[key]
@@ -99,7 +99,7 @@ class ExpertNode(Node):
             return
         if not self.pick_client.server_is_ready():
             return
-        self.acted_on, self.goal_in_flight = key, True
+        self.acted_on = key
         goal = ExecutePick.Goal(row=float(pixel[0]), col=float(pixel[1]))
         goal.frame_stamp.sec, goal.frame_stamp.nanosec = key
         self.pick_client.send_goal_async(goal).add_done_callback(self.on_goal_sent)
@@ -107,12 +107,10 @@ class ExpertNode(Node):
     def on_goal_sent(self, future) -> None:
         handle = future.result()
         if not handle.accepted:
-            self.goal_in_flight = False
             return
         handle.get_result_async().add_done_callback(self.on_result)
 
     def on_result(self, future) -> None:
-        self.goal_in_flight = False
         self.get_logger().debug(f"pick ended: {future.result().result.message}")
         self.act()
 
