@@ -223,3 +223,20 @@ def test_two_cells_run_side_by_side_with_independent_scores(tmp_path):
         cell.close()
         assert [a["pixel"] for a in s["per_attempt"]] == [a["pixel"] for a in local["per_attempt"]]
         assert s["picked"] == local["picked"] and s["outcomes"] == local["outcomes"]
+
+
+@pytest.mark.slow
+def test_record_expert_writes_one_complete_bag_per_episode(tmp_path):
+    proc = subprocess.run(
+        [str(BIN / "pickcell"), "record-expert", "--episodes", "2", "--out", str(tmp_path / "bags"), "--seed", "30",
+         "--log-dir", str(tmp_path / "logs")],
+        capture_output=True, text=True, timeout=600, env=bringup.isolated_env(free_domain_id() + 2),
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "recorded 2 episodes" in proc.stdout and "pick/s" in proc.stderr  # the progress bar
+    store = pickcell_typestore([ROOT / "msgs_schema" / "pickcell_interfaces" / "msg"])
+    bags = sorted((tmp_path / "bags" / "cell_0").iterdir())
+    assert [b.name for b in bags] == ["episode_0001_seed_30", "episode_0002_seed_31"]
+    for bag in bags:
+        topics = [t for t, _, _ in read_messages(bag, store)]
+        assert topics.count(f"{NS}/pick_result") == 42 and topics.count(f"{NS}/camera/color/image_raw") == 43

@@ -220,6 +220,10 @@ def run(
         graph.start()
         for c, client in enumerate(driver.reset_clients):
             wait_until(driver, graph, client.service_is_ready, READY_TIMEOUT_S, f"/cell_{c}/reset_scene")
+            listeners = {graph.actor} | ({"recorder"} if graph.record_dir is not None else set())
+            topic = f"/cell_{c}/camera/color/image_raw"
+            wait_until(driver, graph, lambda t=topic, w=listeners: w <= {i.node_name for i in driver.get_subscriptions_info_by_topic(t)},
+                       READY_TIMEOUT_S, f"the actor and recorder of /cell_{c} to listen")  # fmt: skip
         for episode in range(episodes):
             futures = {}
             for c, client in enumerate(driver.reset_clients):
@@ -246,6 +250,9 @@ def run(
             wait_until(driver, graph, all_done, EPISODE_WATCHDOG_S, f"episode {episode} to end")
             for c in futures:
                 on_summary(episode_summary(driver.episodes[c], c, obs_size))
+                if graph.record_dir is not None:  # the recorder finishes the bag after close_delay_s
+                    bag = graph.record_dir / f"cell_{c}" / f"episode_{driver.episode_ids[c]:04d}_seed_{driver.episodes[c].seed}"
+                    wait_until(driver, graph, (bag / "metadata.yaml").exists, READY_TIMEOUT_S, f"the recorder to close {bag}")
     finally:
         graph.stop()
         driver.destroy_node()

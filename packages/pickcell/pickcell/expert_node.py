@@ -2,13 +2,15 @@
 
 For every new frame (depth, segmentation and parcel poses with one stamp) of an
 episode in progress, it sends one ``execute_pick`` goal carrying that stamp. Images of
-the wrong size or encoding are logged and dropped. On start it asks the camera for a
-fresh frame, so a restarted actor picks up the episode where it stands.
+the wrong size or encoding are logged and dropped. Started (or restarted) during an
+episode and given no frame, it asks the camera for one, and so picks up the episode
+where it stands.
 """
 
 from __future__ import annotations
 
 import functools
+import time
 
 from rclpy.action import ActionClient
 from rclpy.node import Node
@@ -24,6 +26,7 @@ from pickcell_core.sim.camera import Deprojector, Frame, observation_intrinsics
 from pickcell_interfaces.action import ExecutePick
 from pickcell_interfaces.msg import EpisodeEvent, ParcelPoses
 
+FRESH_FRAME_AFTER_S = 1.0
 PARAMS = (Param("obs_size", 160, "Side of the square observation, pixels (as the camera's)", 16, 1024),)
 INPUTS = {
     "rgb": ("camera/color/image_raw", "rgb8"),
@@ -52,12 +55,15 @@ class ExpertNode(Node):
         self.pick_client = ActionClient(self, ExecutePick, "execute_pick")
         self.capture_client = self.create_client(Trigger, "camera/capture")
         self.asked_for_frame = False
+        self.started_s = time.monotonic()
         self.create_timer(0.25, self.on_timer)
 
     def on_timer(self) -> None:
-        """Once the camera is up, ask it for a frame (so a restarted actor resumes the
-        episode where it stands); retry acting if the executor was not up yet."""
-        if not self.asked_for_frame and self.capture_client.service_is_ready():
+        """If an episode runs but no frame came in the first second (this actor was
+        restarted mid-episode), ask the camera for one; retry acting meanwhile."""
+        waited = time.monotonic() - self.started_s > FRESH_FRAME_AFTER_S
+        running = self.episode is not None and self.episode.event == EpisodeEvent.STARTED
+        if not self.asked_for_frame and not self.frames and running and waited and self.capture_client.service_is_ready():
             self.asked_for_frame = True
             self.capture_client.call_async(Trigger.Request())
         self.act()
