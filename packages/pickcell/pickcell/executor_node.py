@@ -37,6 +37,7 @@ PARAMS = (
     Param("obs_size", 160, "Side of the square observation, pixels (as the camera's)", 16, 1024),
     Param("capture_timeout_s", 10.0, "How long to wait for the camera's frame after a capture request, s", 0.1, 600.0),
 )
+RESULT_TIMEOUT_S = 10
 LATCHED = QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
@@ -61,7 +62,11 @@ class ExecutorNode(Node):
         self.result_pub = self.create_publisher(PickResult, "pick_result", QoSProfile(depth=100))
         self.episode_pub = self.create_publisher(EpisodeEvent, "episode", LATCHED)
         self.reset_srv = self.create_service(ResetScene, "reset_scene", self.on_reset)
-        self.action_server = ActionServer(self, ExecutePick, "execute_pick", execute_callback=self.on_execute)
+        # Finished goals are forgotten after RESULT_TIMEOUT_S (rclpy keeps them 15 min and
+        # sends every one in each status message, which slows every later goal).
+        self.action_server = ActionServer(
+            self, ExecutePick, "execute_pick", execute_callback=self.on_execute, result_timeout=RESULT_TIMEOUT_S
+        )
         # The camera side runs on a node of its own, spun by its own thread: a pick blocks
         # this node's (single-threaded) executor, while frames and render answers keep
         # arriving. (rclpy's multi-threaded executor would poll the running pick and
