@@ -8,12 +8,12 @@ ENV PIP_BREAK_SYSTEM_PACKAGES=1 \
 WORKDIR /ws
 COPY requirements.txt /ws/requirements.txt
 # ROS dependencies from package.xml (rosdep); Python-only ones (PyBullet, rosbags, ...) from pip,
-# skipping the ROS wheels of the venv set-up, which the base image provides, and torch (the
+# skipping the ROS wheels and colcon of the venv set-up, which the base image provides, and torch (the
 # learning issue brings its CPU/GPU choice). apt versions follow the base image's.
 # hadolint ignore=DL3008
 RUN apt-get update \
     && apt-get install -y --no-install-recommends python3-pip \
-    && grep -v -E '^(ros-jazzy-|colcon-|catkin-pkg|setuptools|torch)' requirements.txt > /tmp/requirements-docker.txt \
+    && grep -v -E '^(ros-|colcon-|catkin-pkg|setuptools|torch)' requirements.txt > /tmp/requirements-docker.txt \
     && pip3 install --no-cache-dir -r /tmp/requirements-docker.txt \
     && rm -rf /var/lib/apt/lists/*
 
