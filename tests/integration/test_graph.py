@@ -16,6 +16,7 @@ from rclpy.action import ActionClient, get_action_names_and_types
 from sensor_msgs.msg import Image
 
 from pickcell import bringup
+from pickcell.qos import LATCHED
 from pickcell_core.data.bags import pickcell_typestore, read_messages
 from pickcell_core.episode import run_episode
 from pickcell_core.sim.cell import PickingCell
@@ -77,12 +78,14 @@ def test_expert_episode_through_the_graph_matches_in_process_and_is_recorded(gra
     results: list[PickResult] = []
     ended: list[EpisodeEvent] = []
     probe.create_subscription(PickResult, f"{NS}/pick_result", results.append, 100)
-    from rclpy.qos import DurabilityPolicy, QoSProfile
-
-    probe.create_subscription(EpisodeEvent, f"{NS}/episode", lambda m: ended.append(m) if m.event == m.ENDED else None,
-                              QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL))  # fmt: skip
+    probe.create_subscription(EpisodeEvent, f"{NS}/episode", ended.append, LATCHED)
     episode = reset(probe, seed=3)
-    spin_until(probe, lambda: any(e.episode == episode for e in ended) and len([r for r in results if r.episode == episode]) >= 42, 300, g)
+    spin_until(
+        probe,
+        lambda: any(e.episode == episode and e.event == e.ENDED for e in ended) and len([r for r in results if r.episode == episode]) >= 42,
+        300,
+        g,
+    )
     graph_picks = [(r.row, r.col, r.outcome) for r in results if r.episode == episode]
 
     cell = PickingCell()
@@ -210,10 +213,27 @@ def test_unknown_or_out_of_range_parameter_stops_the_node_with_its_name(tmp_path
 @pytest.mark.slow
 def test_two_cells_run_side_by_side_with_independent_scores(tmp_path):
     proc = subprocess.run(
-        [str(BIN / "pickcell"), "up", "--cells", "2", "--episodes", "1", "--seed", "10", "--mode", "side_top", "--json",
-         "--log-dir", str(tmp_path), "--domain-id", str(free_domain_id() + 1)],
-        capture_output=True, text=True, timeout=600,
-    )  # fmt: skip
+        [
+            str(BIN / "pickcell"),
+            "up",
+            "--cells",
+            "2",
+            "--episodes",
+            "1",
+            "--seed",
+            "10",
+            "--mode",
+            "side_top",
+            "--json",
+            "--log-dir",
+            str(tmp_path),
+            "--domain-id",
+            str(free_domain_id() + 1),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     summaries = [json.loads(line) for line in proc.stdout.splitlines() if line.startswith("{")]
     assert sorted((s["cell"], s["seed"]) for s in summaries) == [(0, 10), (1, 11)]
@@ -228,10 +248,23 @@ def test_two_cells_run_side_by_side_with_independent_scores(tmp_path):
 @pytest.mark.slow
 def test_record_expert_writes_one_complete_bag_per_episode(tmp_path):
     proc = subprocess.run(
-        [str(BIN / "pickcell"), "record-expert", "--episodes", "2", "--out", str(tmp_path / "bags"), "--seed", "30",
-         "--log-dir", str(tmp_path / "logs")],
-        capture_output=True, text=True, timeout=600, env=bringup.isolated_env(free_domain_id() + 2),
-    )  # fmt: skip
+        [
+            str(BIN / "pickcell"),
+            "record-expert",
+            "--episodes",
+            "2",
+            "--out",
+            str(tmp_path / "bags"),
+            "--seed",
+            "30",
+            "--log-dir",
+            str(tmp_path / "logs"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env=bringup.isolated_env(free_domain_id() + 2),
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "recorded 2 episodes" in proc.stdout and "pick/s" in proc.stderr  # the progress bar
     store = pickcell_typestore([ROOT / "msgs_schema" / "pickcell_interfaces" / "msg"])

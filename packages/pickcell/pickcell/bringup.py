@@ -20,9 +20,9 @@ from pathlib import Path
 
 import rclpy
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile
 
 from pickcell.conversions import OUTCOME_NAMES
+from pickcell.qos import LATCHED, RESULTS
 from pickcell_core.episode import summary
 from pickcell_interfaces.msg import EpisodeEvent, PickResult
 from pickcell_interfaces.srv import ResetScene
@@ -153,10 +153,9 @@ class Driver(Node):
         super().__init__("pickcell_up")
         self.reset_clients = [self.create_client(ResetScene, f"/cell_{c}/reset_scene") for c in range(cells)]
         self.episodes: dict[int, CellEpisode] = {}
-        latched = QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL)
         for c in range(cells):
-            self.create_subscription(PickResult, f"/cell_{c}/pick_result", lambda m, c=c: self.on_result(c, m), QoSProfile(depth=100))
-            self.create_subscription(EpisodeEvent, f"/cell_{c}/episode", lambda m, c=c: self.on_event(c, m), latched)
+            self.create_subscription(PickResult, f"/cell_{c}/pick_result", lambda m, c=c: self.on_result(c, m), RESULTS)
+            self.create_subscription(EpisodeEvent, f"/cell_{c}/episode", lambda m, c=c: self.on_event(c, m), LATCHED)
         self.episode_ids: dict[int, int] = {}
 
     def on_result(self, cell: int, msg: PickResult) -> None:
@@ -222,8 +221,13 @@ def run(
             wait_until(driver, graph, client.service_is_ready, READY_TIMEOUT_S, f"/cell_{c}/reset_scene")
             listeners = {graph.actor} | ({"recorder"} if graph.record_dir is not None else set())
             topic = f"/cell_{c}/camera/color/image_raw"
-            wait_until(driver, graph, lambda t=topic, w=listeners: w <= {i.node_name for i in driver.get_subscriptions_info_by_topic(t)},
-                       READY_TIMEOUT_S, f"the actor and recorder of /cell_{c} to listen")  # fmt: skip
+            wait_until(
+                driver,
+                graph,
+                lambda t=topic, w=listeners: w <= {i.node_name for i in driver.get_subscriptions_info_by_topic(t)},
+                READY_TIMEOUT_S,
+                f"the actor and recorder of /cell_{c} to listen",
+            )
         for episode in range(episodes):
             futures = {}
             for c, client in enumerate(driver.reset_clients):

@@ -61,10 +61,13 @@ class CameraNode(Node):
             self.world.rebuild()
             self.episode = request.episode
         parcels = {
-            int(i): ((p.position.x, p.position.y, p.position.z), (p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w),
-                     (c.r, c.g, c.b, c.a))
+            int(i): (
+                (p.position.x, p.position.y, p.position.z),
+                (p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w),
+                (c.r, c.g, c.b, c.a),
+            )
             for i, p, c in zip(request.ids, request.poses, request.colors, strict=True)
-        }  # fmt: skip
+        }
         try:
             self.world.mirror(request.joint_positions, parcels)
         except ValueError as err:

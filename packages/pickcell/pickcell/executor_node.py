@@ -19,13 +19,14 @@ from geometry_msgs.msg import Point
 from rclpy.action import ActionServer
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
+from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Image, JointState
 from std_msgs.msg import ColorRGBA, Header
 
 from pickcell import runtime
 from pickcell.conversions import OUTCOME_CODES, image_array, pose_msg
 from pickcell.params import Param, declare_all
+from pickcell.qos import LATCHED, RESULTS
 from pickcell_core.sim.camera import Deprojector, observation_intrinsics
 from pickcell_core.sim.cell import PickingCell, validate_mode
 from pickcell_core.sim.kinematics import ARM_JOINTS
@@ -38,7 +39,6 @@ PARAMS = (
     Param("capture_timeout_s", 10.0, "How long to wait for the camera's frame after a capture request, s", 0.1, 600.0),
 )
 RESULT_TIMEOUT_S = 10
-LATCHED = QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 class ExecutorNode(Node):
@@ -59,7 +59,7 @@ class ExecutorNode(Node):
         self.first_valid_stamp: Time | None = None  # the frame rendered after the last change
         self.latest_xyz = None
         self.joint_pub = self.create_publisher(JointState, "joint_states", 10)
-        self.result_pub = self.create_publisher(PickResult, "pick_result", QoSProfile(depth=100))
+        self.result_pub = self.create_publisher(PickResult, "pick_result", RESULTS)
         self.episode_pub = self.create_publisher(EpisodeEvent, "episode", LATCHED)
         self.reset_srv = self.create_service(ResetScene, "reset_scene", self.on_reset)
         # Finished goals are forgotten after RESULT_TIMEOUT_S (rclpy keeps them 15 min and

@@ -14,13 +14,14 @@ import time
 
 from rclpy.action import ActionClient
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
+from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import Image
 from std_srvs.srv import Trigger
 
 from pickcell import runtime
 from pickcell.conversions import image_array, pose_arrays
 from pickcell.params import Param, declare_all
+from pickcell.qos import LATCHED
 from pickcell_core.policies.expert import ScriptedExpert
 from pickcell_core.sim.camera import Deprojector, Frame, observation_intrinsics
 from pickcell_interfaces.action import ExecutePick
@@ -50,8 +51,7 @@ class ExpertNode(Node):
             callback = functools.partial(self.on_image, part=part, encoding=encoding)
             self.create_subscription(Image, topic, callback, qos_profile_sensor_data)
         self.create_subscription(ParcelPoses, "parcel_poses", self.on_poses, QoSProfile(depth=5))
-        latched = QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.create_subscription(EpisodeEvent, "episode", self.on_episode, latched)
+        self.create_subscription(EpisodeEvent, "episode", self.on_episode, LATCHED)
         self.pick_client = ActionClient(self, ExecutePick, "execute_pick")
         self.capture_client = self.create_client(Trigger, "camera/capture")
         self.asked_for_frame = False

@@ -17,6 +17,7 @@ from rclpy.time import Time
 
 from pickcell import runtime
 from pickcell.params import Param, ParameterError, declare_all
+from pickcell.qos import LATCHED
 from pickcell_core.data.bags import BagWriter, pickcell_typestore
 from pickcell_interfaces.msg import EpisodeEvent
 
@@ -30,7 +31,6 @@ PARAMS = (
     Param("close_delay_s", 1.0, "After an episode ends, wait this long for its last messages, s", 0.0, 60.0),
 )
 PENDING_NS = 2_000_000_000
-LATCHED = QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 class RecorderNode(Node):

@@ -118,7 +118,7 @@ class PickPrimitive:
         euler: tuple[float, float, float],
         seed: np.ndarray,
     ) -> tuple[list[np.ndarray], list[np.ndarray]] | None:
-        """Fast and slow IK paths of a guarded move towards an expected contact point."""  # fmt: skip
+        """Fast and slow IK paths of a guarded move towards an expected contact point."""
         slow_from = contact_m - SLOW_ZONE_M * direction
         fast = self.plan_line(start_m, slow_from, euler, seed)
         slow = None if fast is None else self.plan_line(slow_from, contact_m + overshoot_m * direction, euler, fast[-1])

@@ -38,10 +38,17 @@ class Suction:
         centre, quat = pb.getBasePositionAndOrientation(parcel, physicsClientId=cid)
         rel_pos, rel_quat = pb.multiplyTransforms(inv_pos, inv_quat, centre, quat)
         self._constraint = pb.createConstraint(
-            w.robot_id, w.tool_link, parcel, -1, pb.JOINT_FIXED, [0, 0, 0],
-            parentFramePosition=rel_pos, childFramePosition=[0, 0, 0],
-            parentFrameOrientation=rel_quat, physicsClientId=cid,
-        )  # fmt: skip
+            w.robot_id,
+            w.tool_link,
+            parcel,
+            -1,
+            pb.JOINT_FIXED,
+            [0, 0, 0],
+            parentFramePosition=rel_pos,
+            childFramePosition=[0, 0, 0],
+            parentFrameOrientation=rel_quat,
+            physicsClientId=cid,
+        )
         pb.changeConstraint(self._constraint, maxForce=C.SUCTION_MAX_FORCE_N, physicsClientId=cid)
         # The constraint holds the parcel against the cup; their contact would fight it.
         pb.setCollisionFilterPair(w.robot_id, parcel, w.cup_link, -1, 0, physicsClientId=cid)

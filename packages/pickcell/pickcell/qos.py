@@ -1,0 +1,8 @@
+"""QoS profiles of the cell's topics beyond sensor data (qos_profile_sensor_data)."""
+
+from rclpy.qos import DurabilityPolicy, QoSProfile
+
+# Episode start/end events: late joiners (a recorder, a restarted actor) get the last ones.
+LATCHED = QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# Pick results: reliable, deep enough for a whole episode.
+RESULTS = QoSProfile(depth=100)
