@@ -55,15 +55,15 @@ class ExpertNode(Node):
         self.pick_client = ActionClient(self, ExecutePick, "execute_pick")
         self.capture_client = self.create_client(Trigger, "camera/capture")
         self.asked_for_frame = False
-        self.started_s = time.monotonic()
+        self.episode_seen_s = 0.0  # when the latest episode event came in
         self.create_timer(0.25, self.on_timer)
 
     def on_timer(self) -> None:
-        """If an episode runs but no frame came in the first second (this actor was
-        restarted mid-episode), ask the camera for one; retry acting meanwhile."""
-        waited = time.monotonic() - self.started_s > FRESH_FRAME_AFTER_S
+        """If an episode has run for a second and no frame came (this actor was restarted
+        mid-episode), ask the camera for one; retry acting meanwhile."""
         running = self.episode is not None and self.episode.event == EpisodeEvent.STARTED
-        if not self.asked_for_frame and not self.frames and running and waited and self.capture_client.service_is_ready():
+        waited = running and time.monotonic() - self.episode_seen_s > FRESH_FRAME_AFTER_S
+        if not self.asked_for_frame and not self.frames and waited and self.capture_client.service_is_ready():
             self.asked_for_frame = True
             self.capture_client.call_async(Trigger.Request())
         self.act()
@@ -80,7 +80,7 @@ class ExpertNode(Node):
         self.add_part(msg.header.stamp, "poses", {i: pose_arrays(p) for i, p in zip(msg.ids, msg.poses, strict=True)})
 
     def on_episode(self, msg: EpisodeEvent) -> None:
-        self.episode = msg
+        self.episode, self.episode_seen_s = msg, time.monotonic()
         self.act()
 
     def add_part(self, stamp, part: str, value) -> None:
