@@ -1,0 +1,73 @@
+"""Stopping the graph: the recorder on SIGTERM/SIGINT, `pickcell up` on Ctrl-C."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import time
+
+import pytest
+import rclpy
+from rclpy.node import Node
+
+from pickcell import bringup
+from pickcell.qos import RESULTS
+from pickcell_core.data.bags import pickcell_typestore, read_messages
+from pickcell_interfaces.msg import PickResult
+from pickcell_interfaces.srv import ResetScene
+
+from .conftest import BIN, free_domain_id, spin_until
+from .test_graph import ROOT
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_recorder_closes_its_bag_within_2s_of_a_signal(tmp_path, sig):
+    domain = free_domain_id() + 3 + int(sig)
+    graph = bringup.Graph(cells=1, actor="expert", domain_id=domain, log_dir=tmp_path / "logs", record_dir=tmp_path / "bags")
+    rclpy.init(args=None, domain_id=domain)
+    probe = Node("probe")
+    results = []
+    probe.create_subscription(PickResult, "/cell_0/pick_result", results.append, RESULTS)
+    try:
+        graph.start()
+        client = probe.create_client(ResetScene, "/cell_0/reset_scene")
+        spin_until(probe, client.service_is_ready, graph=graph)
+        spin_until(
+            probe, lambda: any(i.node_name == "recorder" for i in probe.get_subscriptions_info_by_topic("/cell_0/pick_result")), graph=graph
+        )
+        future = client.call_async(ResetScene.Request(seed=2, mode="side"))
+        spin_until(probe, lambda: future.done() and len(results) >= 5, 120, graph)
+        recorder = graph.find(0, "recorder")
+        start = time.monotonic()
+        recorder.popen.send_signal(sig)
+        recorder.popen.wait(timeout=10)
+        assert time.monotonic() - start < 2.0
+        bag = tmp_path / "bags" / "cell_0" / "episode_0001_seed_2"
+        store = pickcell_typestore([ROOT / "msgs_schema" / "pickcell_interfaces" / "msg"])
+        topics = [t for t, _, _ in read_messages(bag, store)]  # a complete, readable bag
+        # all that reached the recorder before the signal (the last result may still be on its way)
+        assert topics.count("/cell_0/pick_result") >= 4 and topics.count("/cell_0/camera/color/image_raw") >= 5
+    finally:
+        graph.stop()
+        probe.destroy_node()
+        rclpy.try_shutdown()
+
+
+def test_ctrl_c_stops_pickcell_up_and_every_node(tmp_path):
+    proc = subprocess.Popen(
+        [str(BIN / "pickcell"), "up", "--episodes", "5", "--log-dir", str(tmp_path), "--domain-id", str(free_domain_id() + 20)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    first = proc.stdout.readline()  # the first episode's summary
+    assert "picked" in first
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130 and "interrupted" in err
+    logs = sorted(p.name for p in tmp_path.glob("cell_0_*.log"))
+    assert logs == ["cell_0_camera.log", "cell_0_executor.log", "cell_0_expert.log", "cell_0_reward.log"]
+    alive = subprocess.run(["pgrep", "-f", f"{ROOT}/params/"], capture_output=True, text=True).stdout.split()
+    assert not alive, alive
