@@ -54,7 +54,8 @@ class RecorderNode(Node):
         self.create_timer(0.2, self.subscribe_new_topics)
 
     def subscribe_new_topics(self) -> None:
-        """Subscribe to the wanted topics that have appeared since the last look."""
+        """Subscribe to the wanted topics whose publishers have appeared since the last
+        look, with the publishers' reliability and durability."""
         for topic, types in self.get_topic_names_and_types():
             if topic not in self.topics or topic in self.subscribed:
                 continue
@@ -62,6 +63,8 @@ class RecorderNode(Node):
             package, _, name = msgtype.split("/")
             module = __import__(f"{package}.msg", fromlist=[name])
             publishers = self.get_publishers_info_by_topic(topic)
+            if not publishers:  # seen through a subscriber only: its publishers' QoS is not known yet
+                continue
             best_effort = any(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for i in publishers)
             latched = all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in publishers) and publishers
             qos = QoSProfile(
