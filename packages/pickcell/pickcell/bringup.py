@@ -28,6 +28,7 @@ from pickcell_interfaces.msg import EpisodeEvent, PickResult
 from pickcell_interfaces.srv import ResetScene
 
 ACTORS = ("expert",)
+RECORDED_TOPICS = ("camera/color/image_raw", "camera/color/camera_info", "pick_result", "episode")  # the recorder's default
 STOP_GRACE_S = 5.0
 READY_TIMEOUT_S = 60.0
 EPISODE_WATCHDOG_S = 900.0  # a hung graph, not physics: physics is bounded by step counts
@@ -219,15 +220,19 @@ def run(
         graph.start()
         for c, client in enumerate(driver.reset_clients):
             wait_until(driver, graph, client.service_is_ready, READY_TIMEOUT_S, f"/cell_{c}/reset_scene")
-            listeners = {graph.actor} | ({"recorder"} if graph.record_dir is not None else set())
-            topic = f"/cell_{c}/camera/color/image_raw"
-            wait_until(
-                driver,
-                graph,
-                lambda t=topic, w=listeners: w <= {i.node_name for i in driver.get_subscriptions_info_by_topic(t)},
-                READY_TIMEOUT_S,
-                f"the actor and recorder of /cell_{c} to listen",
-            )
+            wanted = {"camera/color/image_raw": {graph.actor}}
+            if graph.record_dir is not None:
+                for topic in graph.record_topics or RECORDED_TOPICS:
+                    wanted.setdefault(topic, set()).add("recorder")
+            for topic, listeners in wanted.items():
+                name = f"/cell_{c}/{topic}"
+                wait_until(
+                    driver,
+                    graph,
+                    lambda n=name, w=listeners: w <= {i.node_name for i in driver.get_subscriptions_info_by_topic(n)},
+                    READY_TIMEOUT_S,
+                    f"{sorted(listeners)} to subscribe to {name}",
+                )
         for episode in range(episodes):
             futures = {}
             for c, client in enumerate(driver.reset_clients):

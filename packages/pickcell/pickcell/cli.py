@@ -144,8 +144,7 @@ def record_expert(
 
     from pickcell import bringup
 
-    topics = ["camera/color/image_raw", "camera/color/camera_info", "pick_result", "episode"]
-    graph = bringup.Graph(actor="expert", record_dir=out, record_topics=topics, **_graph_args(1, None, log_dir))
+    graph = bringup.Graph(actor="expert", record_dir=out, record_topics=list(bringup.RECORDED_TOPICS), **_graph_args(1, None, log_dir))
     picked = []
     with tqdm(total=episodes * 42, unit="pick", desc="recording expert") as bar:
         try:

@@ -16,6 +16,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
 
 from pickcell import runtime
+from pickcell.bringup import RECORDED_TOPICS
 from pickcell.params import Param, ParameterError, declare_all
 from pickcell.qos import LATCHED
 from pickcell_core.data.bags import BagWriter, pickcell_typestore
@@ -23,11 +24,7 @@ from pickcell_interfaces.msg import EpisodeEvent
 
 PARAMS = (
     Param("output_dir", "", "Folder for the episode bags (required); each episode gets a new sub-folder"),
-    Param(
-        "topics",
-        ["camera/color/image_raw", "camera/color/camera_info", "pick_result", "episode"],
-        "Topics to record, relative to the node's namespace",
-    ),
+    Param("topics", list(RECORDED_TOPICS), "Topics to record, relative to the node's namespace"),
     Param("close_delay_s", 1.0, "After an episode ends, wait this long for its last messages, s", 0.0, 60.0),
 )
 PENDING_NS = 2_000_000_000
