@@ -27,7 +27,6 @@ from pickcell_core.episode import summary
 from pickcell_interfaces.msg import EpisodeEvent, PickResult
 from pickcell_interfaces.srv import ResetScene
 
-ACTORS = ("expert",)
 RECORDED_TOPICS = ("camera/color/image_raw", "camera/color/camera_info", "pick_result", "episode")  # the recorder's default
 STOP_GRACE_S = 5.0
 READY_TIMEOUT_S = 60.0
