@@ -9,6 +9,7 @@ its pick results until the episode ends and summarises it like `pickcell episode
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import subprocess
@@ -191,7 +192,7 @@ def episode_summary(ep: CellEpisode, cell: int, obs_size: int) -> dict:
             "pixel": [r.row, r.col],
             "outcome": OUTCOME_NAMES[r.outcome],
             "pick_type": "side" if r.pick_type == PickResult.SIDE else "top",
-            "accuracy_error_m": None if r.accuracy_error_m != r.accuracy_error_m else round(r.accuracy_error_m, 5),
+            "accuracy_error_m": None if math.isnan(r.accuracy_error_m) else round(r.accuracy_error_m, 5),
             "parcel_id": r.parcel_id,
             "reward": round(r.task_reward, 6),
             "sim_steps": r.sim_steps,

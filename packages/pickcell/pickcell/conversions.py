@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pybullet as pb
 from geometry_msgs.msg import Point, Pose
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
@@ -73,12 +74,6 @@ def pose_msg(position_m: np.ndarray, quat_xyzw: tuple[float, float, float, float
 
 def pose_arrays(pose: Pose) -> tuple[np.ndarray, np.ndarray]:
     """(position_m, 3x3 rotation) of a Pose."""
-    x, y, z, w = pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w
-    rot = np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
+    q = pose.orientation
+    rot = np.array(pb.getMatrixFromQuaternion([q.x, q.y, q.z, q.w])).reshape(3, 3)
     return np.array([pose.position.x, pose.position.y, pose.position.z]), rot
