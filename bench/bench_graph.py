@@ -1,10 +1,12 @@
 """Wall seconds per expert episode through the node graph next to in-process; one JSON object.
 
-Both are measured in the same run on the same seeds: `run_episode` on a PickingCell
-(in-process) and `pickcell up` (executor, camera, expert, reward as separate processes
-over DDS), reset included in both. Target: graph / in-process <= 1.2.
+Both are measured in the same run on the same seeds, interleaved episode by episode so
+that drifts in the machine's load fall on both alike: `pickcell up` (executor, camera,
+expert, reward as separate processes over DDS) runs an episode, then `run_episode` on a
+PickingCell (in-process, while the graph idles) runs the same seed; reset included in
+both. Target: graph / in-process <= 1.2.
 
-    .venv/bin/python bench/bench_graph.py [--episodes 3] [--mode side]
+    .venv/bin/python bench/bench_graph.py [--episodes 5] [--mode side]
 """
 
 from __future__ import annotations
@@ -26,18 +28,21 @@ TARGET_RATIO = 1.2
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--episodes", type=int, default=3)
+    parser.add_argument("--episodes", type=int, default=5)
     parser.add_argument("--mode", default="side", choices=C.MODES)
     args = parser.parse_args()
 
     cell = PickingCell()
-    local = [run_episode(cell, "expert", seed, args.mode) for seed in range(args.episodes)]
-    cell.close()
+    summaries, local = [], []
 
-    summaries = []
+    def after_graph_episode(episode: dict) -> None:
+        summaries.append(episode)
+        local.append(run_episode(cell, "expert", episode["seed"], args.mode))
+
     with tempfile.TemporaryDirectory() as logs:
         graph = bringup.Graph(cells=1, actor="expert", domain_id=150 + os.getpid() % 50, log_dir=Path(logs))
-        bringup.run(graph, args.episodes, 0, args.mode, C.DEFAULT_OBS_SIZE_PX, summaries.append)
+        bringup.run(graph, args.episodes, 0, args.mode, C.DEFAULT_OBS_SIZE_PX, after_graph_episode)
+    cell.close()
 
     local_s = statistics.median(e["wall_s"] for e in local)
     graph_s = statistics.median(e["wall_s"] for e in summaries)

@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
+from pickcell_core.policies.expert import ScriptedExpert
 from pickcell_core.sim import constants as C
+from pickcell_core.sim.cell import PickingCell
 from pickcell_core.sim.primitives import Outcome, in_workspace, pick_type_for
 
 
@@ -112,3 +115,33 @@ def test_weak_suction_drops_the_parcel(lone_parcel_cell, monkeypatch):
     result = cell.primitive.execute(np.array([centre[0] - C.PARCEL_EDGE_M / 2, centre[1], 0.17]), "side")
     assert result.outcome == Outcome.DROPPED and body in cell.world.parcels  # it stays in the world
     assert cell.world.held_parcel is None and _joints_home(cell) and _parcels_at_rest(cell)
+
+
+def _same_frame(a, b) -> bool:
+    return all(np.array_equal(getattr(a, k), getattr(b, k)) for k in ("rgb", "depth_m", "segmentation"))
+
+
+@pytest.mark.parametrize("policy", ["expert", "random"])
+def test_the_frame_taken_when_the_view_clears_is_the_world_the_next_pick_finds(policy):
+    """The next frame is taken during the attempt (at the drop pose, the wall at rest)
+    so the camera can render while the arm finishes; it must equal a frame taken after the
+    attempt, once per attempt, whatever the outcome."""
+    cell = PickingCell()
+    rng = np.random.default_rng(5)
+    early_count, outcomes = 0, set()
+    for mode in C.MODES:
+        cell.reset(4, mode)
+        expert = ScriptedExpert(mode)
+        for _ in range(12):
+            calls = []
+            pixel = expert.act(cell.frame, cell.parcel_poses()) if policy == "expert" else tuple(rng.integers(0, 160, 2))
+            attempt = cell.pick(pixel, on_view_clear=lambda calls=calls: calls.append(cell.world.sim_steps))
+            assert len(calls) == 1
+            early_count += calls[0] < cell.world.sim_steps
+            outcomes.add(attempt.result.outcome)
+            assert _same_frame(cell.frame, cell.camera.capture())
+    cell.close()
+    if policy == "expert":
+        assert early_count == 24  # every expert pick clears the view at the drop pose
+    else:
+        assert early_count >= 1 and len(outcomes) >= 2

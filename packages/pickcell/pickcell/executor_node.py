@@ -29,6 +29,7 @@ from pickcell.params import Param, declare_all
 from pickcell.qos import LATCHED, RESULTS
 from pickcell_core.sim.camera import Deprojector, observation_intrinsics
 from pickcell_core.sim.cell import PickingCell, validate_mode
+from pickcell_core.sim.constants import ATTEMPTS_PER_EPISODE
 from pickcell_core.sim.kinematics import ARM_JOINTS
 from pickcell_interfaces.action import ExecutePick
 from pickcell_interfaces.msg import EpisodeEvent, PickResult
@@ -38,7 +39,7 @@ PARAMS = (
     Param("obs_size", 160, "Side of the square observation, pixels (as the camera's)", 16, 1024),
     Param("capture_timeout_s", 10.0, "How long to wait for the camera's frame after a capture request, s", 0.1, 600.0),
 )
-RESULT_TIMEOUT_S = 10
+RESULT_TIMEOUT_S = 2
 
 
 class ExecutorNode(Node):
@@ -132,8 +133,12 @@ class ExecutorNode(Node):
                 goal_handle.publish_feedback(ExecutePick.Feedback(waypoint=waypoint))
                 self.publish_joints()
 
-            attempt = self.cell.pick((int(goal.row), int(goal.col)), feedback, xyz_m=self.latest_xyz)
-            self.capture()
+            # The next frame is rendered while the arm finishes its motion out of view;
+            # after the episode's last attempt, with its end (no actor acts on it).
+            last = len(self.cell.episode.attempts) == ATTEMPTS_PER_EPISODE - 1
+            attempt = self.cell.pick((int(goal.row), int(goal.col)), feedback, self.latest_xyz, None if last else self.capture)
+            if last:
+                self.capture()
             self.publish_joints()
             self.result_pub.publish(self.result_msg(attempt))
             if self.cell.done:

@@ -9,6 +9,7 @@ that pixel (the frame it was chosen on), then to a side or top pick by mode.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -117,10 +118,18 @@ class PickingCell:
         ep = self._require_episode()
         return len(ep.attempts) >= C.ATTEMPTS_PER_EPISODE or not self.world.parcels
 
-    def pick(self, pixel: object, on_waypoint=None, xyz_m: np.ndarray | None = None) -> Attempt:
+    def pick(
+        self,
+        pixel: object,
+        on_waypoint: Callable[[str], None] | None = None,
+        xyz_m: np.ndarray | None = None,
+        on_view_clear: Callable[[], None] | None = None,
+    ) -> Attempt:
         """Attempt the pick at ``pixel`` (row, col). The point comes from ``xyz_m``, the
         robot-frame points of the frame the pixel was chosen on (default: the cell's own
-        current frame, which is then captured anew)."""
+        current frame, which is then captured anew as soon as the arm is out of view).
+        ``on_view_clear`` is called once the next frame can be taken (see
+        PickPrimitive.execute): the camera node renders then, during the rest of the motion."""
         ep = self._require_episode()
         row, col = validate_pixel(pixel, self.obs_size_px)
         if self.done:
@@ -129,12 +138,17 @@ class PickingCell:
         if own_frame and self.frame is None:
             raise RuntimeError("no frame to pick on: reset with capture, or pass xyz_m")
         point = (self.frame.xyz_m if own_frame else xyz_m)[row, col].astype(float)
-        result = self.primitive.execute(point, ep.mode, on_waypoint)
+
+        def view_clear() -> None:
+            if own_frame:
+                self.frame = self.camera.capture()
+            if on_view_clear is not None:
+                on_view_clear()
+
+        result = self.primitive.execute(point, ep.mode, on_waypoint, view_clear)
         reward = task_reward(result.outcome == Outcome.SUCCESS, result.accuracy_error_m)
         attempt = Attempt((row, col), tuple(float(v) for v in point), result, reward)
         ep.attempts.append(attempt)
-        if own_frame:
-            self.frame = self.camera.capture()
         return attempt
 
     def parcel_poses(self) -> dict[int, tuple[np.ndarray, np.ndarray]]:

@@ -115,12 +115,17 @@ class World:
         self._maybe_moving = True
         self._resting_checks = 0
 
+    @property
+    def at_rest(self) -> bool:
+        """True while every parcel not held is at rest (asleep): nothing moves in the wall."""
+        return not self._maybe_moving
+
     def settle(self, max_steps: int) -> bool:
         """Step until every parcel is at rest (and asleep) or ``max_steps`` are spent."""
         start = self.sim_steps
         while self._maybe_moving and self.sim_steps - start < max_steps:
             self.step()
-        return not self._maybe_moving
+        return self.at_rest
 
     def _sleep_if_at_rest(self) -> None:
         held = self.held_parcel
