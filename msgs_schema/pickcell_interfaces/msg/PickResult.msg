@@ -16,6 +16,7 @@ uint16 step               # attempt index within the episode, from 0
 uint32 seed               # the episode's seed
 uint16 row                # the pick pixel
 uint16 col
+builtin_interfaces/Time frame_stamp  # header.stamp of the colour frame the pick was chosen on
 geometry_msgs/Point point # the pick point in base_link (m)
 uint8 outcome             # one of the outcome constants above
 uint8 pick_type           # SIDE or TOP

@@ -140,7 +140,7 @@ class ExecutorNode(Node):
             if last:
                 self.capture()
             self.publish_joints()
-            self.result_pub.publish(self.result_msg(attempt))
+            self.result_pub.publish(self.result_msg(attempt, goal.frame_stamp))
             if self.cell.done:
                 self.publish_episode(EpisodeEvent.ENDED)
         goal_handle.succeed()
@@ -210,8 +210,8 @@ class ExecutorNode(Node):
         msg.attempts, msg.picked = len(ep.attempts), ep.picked
         self.episode_pub.publish(msg)
 
-    def result_msg(self, attempt) -> PickResult:
-        """The PickResult message of an attempt."""
+    def result_msg(self, attempt, frame_stamp: Time) -> PickResult:
+        """The PickResult message of an attempt chosen on the frame of ``frame_stamp``."""
         r, ep = attempt.result, self.cell.episode
         return PickResult(
             header=Header(stamp=self.get_clock().now().to_msg(), frame_id="base_link"),
@@ -220,6 +220,7 @@ class ExecutorNode(Node):
             seed=ep.seed,
             row=attempt.pixel[0],
             col=attempt.pixel[1],
+            frame_stamp=frame_stamp,
             point=Point(x=attempt.point_m[0], y=attempt.point_m[1], z=attempt.point_m[2]),
             outcome=OUTCOME_CODES[r.outcome.value],
             pick_type=PickResult.SIDE if r.pick_type == "side" else PickResult.TOP,
