@@ -74,11 +74,14 @@ def summarise(cell: PickingCell, wall_s: float) -> dict:
     return summary(info, records, len(cell.world.parcels), wall_s, cell.world.sim_steps)  # steps counted from the reset
 
 
-def run_episode(cell: PickingCell, policy: str, seed: int, mode: str, on_frame: Callable | None = None) -> dict:
-    """Reset ``cell`` with ``seed``/``mode``, run the episode with ``policy``, summarise it."""
+def run_episode(
+    cell: PickingCell, policy: str | Callable[[np.ndarray], tuple[int, int]], seed: int, mode: str, on_frame: Callable | None = None
+) -> dict:
+    """Reset ``cell`` with ``seed``/``mode``, run the episode with ``policy`` (a name of
+    POLICIES, or a callable from the RGB observation to a pixel), summarise it."""
     start_s = time.perf_counter()
     cell.reset(seed, mode)
-    act = make_policy(policy, cell, mode, seed)
+    act = (lambda: policy(cell.frame.rgb)) if callable(policy) else make_policy(policy, cell, mode, seed)
     if on_frame:
         on_frame(cell.frame)
     while not cell.done:
