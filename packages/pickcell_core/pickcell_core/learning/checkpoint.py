@@ -1,0 +1,106 @@
+"""Checkpoints: safetensors tensors + a JSON sidecar of metadata, written atomically.
+
+``<name>.safetensors`` holds the tensors (network weights, optimiser state, under
+prefixes such as ``qnet.`` and ``optim.qnet.``); ``<name>.json`` holds what they are:
+algorithm, step, config, network shape and anything the trainer needs to resume. Both
+are written to a temporary file and renamed, the tensors first, so a reader never sees
+a half-written pair. No pickle: tensors through safetensors, the rest as JSON.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import torch
+from safetensors.torch import load_file, save_file
+
+SUFFIX = ".safetensors"
+
+
+class CheckpointMismatchError(ValueError):
+    """A checkpoint does not fit what it is loaded into."""
+
+
+def _atomic_write(path: Path, write) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def save(path: Path, tensors: dict[str, torch.Tensor], meta: dict) -> Path:
+    """Write ``path`` (.safetensors) and its .json sidecar; the .safetensors path."""
+    path = Path(path).with_suffix(SUFFIX)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    flat = {k: v.detach().cpu().contiguous() for k, v in tensors.items()}
+    _atomic_write(path, lambda tmp: save_file(flat, tmp, metadata={"algorithm": str(meta.get("algorithm", ""))}))
+    text = json.dumps(meta, indent=2, sort_keys=True)
+    _atomic_write(path.with_suffix(".json"), lambda tmp: Path(tmp).write_text(text))
+    return path
+
+
+def load(path: Path, device: str | torch.device = "cpu") -> tuple[dict[str, torch.Tensor], dict]:
+    """(tensors, metadata) of a checkpoint; FileNotFoundError naming what is missing."""
+    path = Path(path)
+    if path.suffix != SUFFIX:
+        path = path.with_suffix(SUFFIX)
+    meta_path = path.with_suffix(".json")
+    for p in (path, meta_path):
+        if not p.is_file():
+            raise FileNotFoundError(f"checkpoint file {p} does not exist")
+    return load_file(str(path), device=str(device)), json.loads(meta_path.read_text())
+
+
+def check_compatible(meta: dict, algorithm: str | tuple[str, ...] | None, shape: dict) -> None:
+    """CheckpointMismatchError saying what differs between a checkpoint and the target."""
+    problems = []
+    wanted = (algorithm,) if isinstance(algorithm, str) else algorithm
+    if wanted is not None and meta.get("algorithm") not in wanted:
+        problems.append(f"algorithm is {meta.get('algorithm')!r}, expected {' or '.join(map(repr, wanted))}")
+    have = meta.get("network", {})
+    for key in sorted(set(shape) | set(have)):
+        if have.get(key) != shape.get(key):
+            problems.append(f"network {key} is {have.get(key)!r} in the checkpoint, {shape.get(key)!r} here")
+    if problems:
+        raise CheckpointMismatchError("checkpoint does not fit: " + "; ".join(problems))
+
+
+def newest(folder: Path) -> Path | None:
+    """The checkpoint with the highest step in ``folder`` (by its JSON), or None."""
+    best, best_step = None, -1
+    for meta_path in Path(folder).glob("*.json"):
+        tensors = meta_path.with_suffix(SUFFIX)
+        if not tensors.is_file():
+            continue
+        try:
+            step = int(json.loads(meta_path.read_text()).get("step", -1))
+        except (ValueError, json.JSONDecodeError):
+            continue
+        if step > best_step:
+            best, best_step = tensors, step
+    return best
+
+
+def optimizer_tensors(optimizer: torch.optim.Optimizer, prefix: str) -> tuple[dict[str, torch.Tensor], list[dict]]:
+    """An optimiser's state as flat tensors under ``prefix`` plus its param groups (JSON)."""
+    state = optimizer.state_dict()
+    tensors = {f"{prefix}{index}.{key}": value for index, slots in state["state"].items() for key, value in slots.items()}
+    groups = [{k: v for k, v in group.items()} for group in state["param_groups"]]
+    return tensors, groups
+
+
+def load_optimizer(optimizer: torch.optim.Optimizer, tensors: dict[str, torch.Tensor], prefix: str, groups: list[dict]) -> None:
+    """Restore what optimizer_tensors saved."""
+    state: dict[int, dict[str, torch.Tensor]] = {}
+    for name, value in tensors.items():
+        if name.startswith(prefix):
+            index, key = name[len(prefix) :].split(".", 1)
+            state.setdefault(int(index), {})[key] = value
+    optimizer.load_state_dict({"state": state, "param_groups": groups})

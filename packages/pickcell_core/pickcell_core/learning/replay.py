@@ -1,0 +1,107 @@
+"""Replay memory that stores each frame once, zlib-compressed uint8.
+
+Within an episode s' of step t is s of step t + 1, so a transition holds two frame
+numbers, not two images: an episode of 42 attempts stores 43 frames. A rendered
+160x160 frame of the wall compresses about 14x at zlib level 1, which puts 2x10^5
+transitions at about 1.2 GB (bench/bench_learning.py measures it). The oldest transitions
+go first when full, and a frame goes once no transition refers to it. The task reward f is
+stored; a shaped reward is computed from it per sampled minibatch.
+"""
+
+from __future__ import annotations
+
+import sys
+import zlib
+from dataclasses import dataclass
+
+import numpy as np
+
+ZLIB_LEVEL = 1
+
+
+@dataclass
+class Batch:
+    """A sampled minibatch (numpy, uint8 images)."""
+
+    obs: np.ndarray  # (B, H, W, 3) uint8
+    action: np.ndarray  # (B, 2) int64 pixel (row, col)
+    reward: np.ndarray  # (B,) float32 task reward f
+    next_obs: np.ndarray  # (B, H, W, 3) uint8
+    done: np.ndarray  # (B,) float32, 1 where the episode ended with the step
+
+
+class ReplayBuffer:
+    """A ring buffer of (s, a, f, s', done) over a store of compressed frames."""
+
+    def __init__(self, capacity: int, frame_shape: tuple[int, int, int], seed: int = 0) -> None:
+        if capacity < 1:
+            raise ValueError(f"capacity must be at least 1, got {capacity}")
+        self.capacity, self.frame_shape = int(capacity), tuple(frame_shape)
+        self.frames: dict[int, bytes] = {}  # frame number -> compressed frame
+        self.next_frame = 0  # number the next stored frame gets
+        self.oldest_frame = 0  # frames below this number are gone
+        self.current: int | None = None  # frame number of s for the next transition
+        self.obs_ids = np.zeros(self.capacity, np.int64)
+        self.next_ids = np.zeros(self.capacity, np.int64)
+        self.actions = np.zeros((self.capacity, 2), np.int64)
+        self.rewards = np.zeros(self.capacity, np.float32)
+        self.dones = np.zeros(self.capacity, np.float32)
+        self.added = 0  # transitions ever added
+        self.rng = np.random.default_rng(seed)
+
+    def __len__(self) -> int:
+        return min(self.added, self.capacity)
+
+    def _store(self, frame: np.ndarray) -> int:
+        frame = np.asarray(frame)
+        if frame.shape != self.frame_shape or frame.dtype != np.uint8:
+            raise ValueError(f"frames must be uint8 of shape {self.frame_shape}, got {frame.dtype} {frame.shape}")
+        number = self.next_frame
+        self.frames[number] = zlib.compress(np.ascontiguousarray(frame).tobytes(), ZLIB_LEVEL)
+        self.next_frame += 1
+        return number
+
+    def _load(self, numbers: np.ndarray) -> np.ndarray:
+        return np.stack([np.frombuffer(zlib.decompress(self.frames[int(n)]), np.uint8).reshape(self.frame_shape) for n in numbers])
+
+    def start_episode(self, frame: np.ndarray) -> None:
+        """The first observation of an episode: s of its first transition."""
+        self.current = self._store(frame)
+
+    def add(self, action: tuple[int, int], reward: float, next_frame: np.ndarray, done: bool) -> None:
+        """The step from the current observation: a, f, s' and whether the episode ended."""
+        if self.current is None:
+            raise RuntimeError("start_episode(frame) before adding transitions (and after a done one)")
+        slot = self.added % self.capacity
+        if self.added >= self.capacity:  # evict the oldest transition and frames only it used
+            self._forget_before(int(self.obs_ids[(slot + 1) % self.capacity]) if self.capacity > 1 else self.current)
+        nxt = self._store(next_frame)
+        self.obs_ids[slot], self.next_ids[slot] = self.current, nxt
+        self.actions[slot] = action
+        self.rewards[slot], self.dones[slot] = reward, float(done)
+        self.added += 1
+        self.current = None if done else nxt
+
+    def _forget_before(self, first_kept: int) -> None:
+        for number in range(self.oldest_frame, first_kept):
+            self.frames.pop(number, None)
+        self.oldest_frame = max(self.oldest_frame, first_kept)
+
+    def sample(self, batch_size: int) -> Batch:
+        """Uniform minibatch of stored transitions."""
+        if len(self) == 0:
+            raise RuntimeError("the replay memory is empty")
+        idx = self.rng.integers(0, len(self), batch_size)
+        return Batch(
+            obs=self._load(self.obs_ids[idx]),
+            action=self.actions[idx],
+            reward=self.rewards[idx],
+            next_obs=self._load(self.next_ids[idx]),
+            done=self.dones[idx],
+        )
+
+    def nbytes(self) -> int:
+        """Bytes held: the compressed frames as Python objects, their dict, the index arrays."""
+        frames = sum(sys.getsizeof(b) for b in self.frames.values()) + sys.getsizeof(self.frames)
+        arrays = sum(a.nbytes for a in (self.obs_ids, self.next_ids, self.actions, self.rewards, self.dones))
+        return frames + arrays

@@ -1,0 +1,214 @@
+"""pickcell_core.learning: network, Double-DQN target, LSGAN + gradient penalty, schedules,
+replay, checkpoints, augmentation. Small networks and images so that it runs in seconds."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+from pickcell_core.learning import checkpoint
+from pickcell_core.learning.augment import augment
+from pickcell_core.learning.bc import BC, BCConfig
+from pickcell_core.learning.double_dqn import DoubleDQN, DQLConfig, td_target
+from pickcell_core.learning.policy import QMapPolicy
+from pickcell_core.learning.qmap import QMapNet
+from pickcell_core.learning.replay import ReplayBuffer
+from pickcell_core.learning.schedules import lambda2
+from pickcell_core.learning.ursfo import URSfO, URSfOConfig, gradient_penalty, lsgan_loss, style_reward
+
+CPU = torch.device("cpu")
+
+
+def test_qmap_maps_an_image_to_one_value_per_pixel_and_every_layer_gets_a_gradient():
+    net = QMapNet(width=0.125)
+    out = net(torch.rand(2, 3, 32, 48))
+    assert out.shape == (2, 32, 48)
+    out.square().mean().backward()
+    convs = [m for m in net.modules() if isinstance(m, nn.Conv2d)]
+    assert len(convs) == 57  # stem + 16 bottlenecks x 3 + 8 projections
+    for name, p in net.named_parameters():
+        assert p.grad is not None and p.grad.abs().sum() > 0, name
+
+
+def test_full_width_network_has_the_papers_parameter_count():
+    assert abs(sum(p.numel() for p in QMapNet(1.0).parameters()) - 9.8e6) < 0.05e6
+
+
+def test_qmap_refuses_bad_input():
+    net = QMapNet(width=0.125)
+    with pytest.raises(ValueError, match="multiples of 8"):
+        net(torch.rand(1, 3, 30, 32))
+    with pytest.raises(ValueError, match="shape"):
+        net(torch.rand(1, 4, 32, 32))
+    with pytest.raises(ValueError, match="width"):
+        QMapNet(width=0.0)
+
+
+class FixedQ(nn.Module):
+    """A stand-in Q network with fixed outputs per sample (for a hand computation)."""
+
+    def __init__(self, values: torch.Tensor) -> None:
+        super().__init__()
+        self.values = values
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.values
+
+
+def test_double_dqn_target_selects_with_online_and_evaluates_with_target():
+    # two samples, 1 x 3 maps
+    online = FixedQ(torch.tensor([[[0.1, 0.9, 0.3]], [[0.8, 0.2, 0.1]]]))
+    target = FixedQ(torch.tensor([[[5.0, 2.0, 7.0]], [[1.5, 9.0, 4.0]]]))
+    reward, done = torch.tensor([1.0, 0.5]), torch.tensor([0.0, 1.0])
+    y = td_target(online, target, reward, torch.zeros(2, 3, 1, 3), done, gamma=0.9)
+    # sample 0: online argmax = pixel 1 -> target 2.0 -> 1 + 0.9 * 2.0; sample 1: done -> 0.5
+    assert torch.allclose(y, torch.tensor([1.0 + 0.9 * 2.0, 0.5]))
+    # plain DQN would have taken the target's own max (7.0): Double DQN must not
+    assert not math.isclose(y[0].item(), 1.0 + 0.9 * 7.0)
+
+
+def test_lsgan_loss_on_a_tiny_example():
+    loss = lsgan_loss(torch.tensor([1.0, 0.0]), torch.tensor([-1.0, 1.0]))
+    assert math.isclose(loss.item(), (0 + 1) / 2 + (0 + 4) / 2)
+
+
+class PairProduct(nn.Module):
+    """D(s, s') = sum(s * s'): its gradient is (s', s), so the penalty depends on both frames."""
+
+    def forward(self, x: torch.Tensor, next_x: torch.Tensor) -> torch.Tensor:
+        return (x * next_x).flatten(1).sum(1)
+
+
+def test_gradient_penalty_is_taken_at_the_real_pair():
+    x = torch.tensor([[[[3.0]]]])
+    next_x = torch.tensor([[[[4.0]]]])
+    gp = gradient_penalty(PairProduct(), x, next_x)
+    assert math.isclose(gp.item(), (5.0 - 1.0) ** 2)  # ||(4, 3)|| = 5
+    twice = gradient_penalty(PairProduct(), x, x)  # the public simulator's bug: the current frame twice
+    assert not math.isclose(twice.item(), gp.item())
+
+
+def test_style_reward():
+    assert torch.allclose(style_reward(torch.tensor([1.0, -1.0, 3.0, 0.0])), torch.tensor([1.0, 0.0, 0.0, 0.75]))
+
+
+def test_lambda2_schedules():
+    assert [lambda2(t, "v1", 100) for t in (0, 50, 100, 500)] == [0.0, 1.0, 2.0, 2.0]
+    assert [lambda2(t, "v2", 100) for t in (0, 50, 100, 500)] == [2.0, 1.0, 0.0, 0.0]
+    assert lambda2(10, "none", 100) == 0.0
+    with pytest.raises(ValueError, match="v1"):
+        lambda2(0, "v3", 100)
+
+
+def _frame(value: int, size: int = 8) -> np.ndarray:
+    return np.full((size, size, 3), value, np.uint8)
+
+
+def test_replay_keeps_next_state_equal_to_the_next_state_within_an_episode_never_across():
+    replay = ReplayBuffer(100, (8, 8, 3), seed=0)
+    value = 0
+    for length in (3, 4):  # two episodes; frame values count up
+        replay.start_episode(_frame(value))
+        for t in range(length):
+            value += 1
+            replay.add((t, t), float(value), _frame(value), done=t == length - 1)
+        value += 10  # the next episode starts on a frame no transition of this one ends on
+    assert len(replay) == 7 and len(replay.frames) == 7 + 2  # each frame stored once
+    batch = replay.sample(200)
+    for s, s_next in zip(batch.obs[:, 0, 0, 0], batch.next_obs[:, 0, 0, 0], strict=True):
+        assert s_next == s + 1  # consecutive frames of one episode
+    assert set(batch.obs[:, 0, 0, 0]) == {0, 1, 2, 13, 14, 15, 16}
+    with pytest.raises(RuntimeError, match="start_episode"):
+        replay.add((0, 0), 0.0, _frame(1), False)  # after a done step, a new episode must start
+
+
+def test_replay_evicts_the_oldest_and_frees_their_frames():
+    replay = ReplayBuffer(5, (8, 8, 3))
+    replay.start_episode(_frame(0))
+    for v in range(1, 13):
+        replay.add((0, 0), 0.0, _frame(v), done=False)
+    assert len(replay) == 5 and len(replay.frames) == 6
+    assert set(replay.sample(100).obs[:, 0, 0, 0]) == {7, 8, 9, 10, 11}
+    with pytest.raises(ValueError, match="uint8"):
+        replay.add((0, 0), 0.0, np.zeros((8, 8, 3), np.float32), False)
+
+
+def test_checkpoint_round_trip_resumes_exactly(tmp_path):
+    cfg = DQLConfig(width=0.125, batch_size=2, seed_steps=0)
+    a = DoubleDQN(cfg, CPU)
+
+    def replay() -> ReplayBuffer:
+        memory = ReplayBuffer(10, (16, 16, 3), seed=1)
+        memory.start_episode(_frame(0, 16))
+        for v in range(1, 5):
+            memory.add((v, v), 1.0, _frame(v * 20, 16), v == 4)
+        return memory
+
+    a.learn(replay())
+    a.step = 7
+    path = checkpoint.save(tmp_path / "ck", *a.state())
+    assert path.suffix == ".safetensors" and path.with_suffix(".json").is_file()
+    assert not list(tmp_path.glob("*.tmp"))
+    b = DoubleDQN(DQLConfig(width=0.125, batch_size=2, seed_steps=0, seed=99), CPU)
+    b.load_state(*checkpoint.load(path))
+    assert b.step == 7 and b.updates == 1
+    for (k, p), q in zip(a.policy.net.state_dict().items(), b.policy.net.state_dict().values(), strict=True):
+        assert torch.equal(p, q), k
+    ma, mb = a.learn(replay()), b.learn(replay())  # same optimiser state and weights
+    assert ma == mb
+    assert QMapPolicy.from_checkpoint(path, CPU).net.width == 0.125
+
+
+def test_checkpoint_of_another_shape_or_algorithm_is_refused_with_what_differs(tmp_path):
+    path = checkpoint.save(tmp_path / "bc", *BC(BCConfig(width=0.125), CPU).state())
+    with pytest.raises(checkpoint.CheckpointMismatchError, match=r"width is 0.125 in the checkpoint, 0.25 here"):
+        BC(BCConfig(width=0.25), CPU).load_state(*checkpoint.load(path))
+    with pytest.raises(checkpoint.CheckpointMismatchError, match=r"algorithm is 'bc', expected 'dql'"):
+        DoubleDQN(DQLConfig(width=0.125), CPU).load_state(*checkpoint.load(path))
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        checkpoint.load(tmp_path / "missing")
+    meta = json.loads(path.with_suffix(".json").read_text())
+    assert meta["algorithm"] == "bc" and meta["network"] == {"network": "resnet43_8s", "width": 0.125, "in_channels": 3}
+
+
+def test_ursfo_checkpoint_carries_the_discriminator(tmp_path):
+    cfg = URSfOConfig(width=0.125, lambda2_horizon_steps=10)
+    a = URSfO(cfg, 32, CPU)
+    a.step = 5
+    path = checkpoint.save(tmp_path / "u", *a.state())
+    assert json.loads(path.with_suffix(".json").read_text())["lambda2"] == 1.0
+    b = URSfO(cfg, 32, CPU)
+    b.load_state(*checkpoint.load(path))
+    assert b.step == 5 and b.lambda2() == 1.0
+    assert all(torch.equal(p, q) for p, q in zip(a.disc.parameters(), b.disc.parameters(), strict=True))
+    with pytest.raises(checkpoint.CheckpointMismatchError, match="discriminator"):
+        URSfO(cfg, 48, CPU).load_state(*checkpoint.load(path))
+
+
+def test_augmentation_moves_the_pixel_with_the_image():
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        image = np.zeros((64, 64, 3), np.uint8)
+        image[30:35, 20:25] = 255  # a 5 x 5 marker; the pick is its centre pixel
+        moved, (r, c), _ = augment(image, (32, 22), rng)
+        rows, cols = np.nonzero(moved[..., 0] > 127)
+        assert abs(rows.mean() - r) <= 1.0 and abs(cols.mean() - c) <= 1.0
+
+
+def test_bc_learns_to_point_at_a_marked_pixel():
+    rng = np.random.default_rng(0)
+    obs = np.zeros((8, 32, 32, 3), np.uint8)
+    pixels = rng.integers(4, 28, (8, 2))
+    for img, (r, c) in zip(obs, pixels, strict=True):
+        img[r - 1 : r + 2, c - 1 : c + 2] = (255, 40, 40)
+    learner = BC(BCConfig(width=0.25, lr=1e-3, batch_size=8), CPU)
+    first = learner.update(obs, pixels)
+    for _ in range(100):
+        last = learner.update(obs, pixels)
+    assert first["loss"] > 6.0 and last["loss"] < 1.0  # from ln(1024) = 6.9 towards 0
+    assert last["pixel_accuracy"] == 1.0
