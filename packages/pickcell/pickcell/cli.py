@@ -1,36 +1,19 @@
-"""The pickcell command line: runs the cell in-process (and, later, the node graph)."""
+"""The pickcell command line: the cell in-process, the node graph, training and evaluation."""
 
 from __future__ import annotations
 
-import enum
 import json
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
+from pickcell.choices import Actor, Mode, Policy, RenderPath
+from pickcell.learning_cli import evaluate, train_app
+
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="pickcell: learning sequential picking from pixels.")
-
-
-class Policy(enum.StrEnum):
-    """Pick policies that run without a checkpoint."""
-
-    expert = "expert"
-    random = "random"
-
-
-class Mode(enum.StrEnum):
-    """Pick modes of the paper."""
-
-    side = "side"
-    side_top = "side_top"
-
-
-class RenderPath(enum.StrEnum):
-    """Camera render paths (they agree; fast renders only the crop)."""
-
-    fast = "fast"
-    full = "full"
+app.add_typer(train_app, name="train")
+app.command("eval")(evaluate)
 
 
 @app.callback()
@@ -82,12 +65,6 @@ def episode(
     )
     for path in summary.get("frames", []):
         typer.echo(f"wrote {path}")
-
-
-class Actor(enum.StrEnum):
-    """Actors of the node graph."""
-
-    expert = "expert"
 
 
 def _graph_args(cells: int, domain_id: int | None, log_dir: Path) -> dict:
