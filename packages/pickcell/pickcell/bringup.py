@@ -77,9 +77,10 @@ class Graph:
     """The processes of N cells."""
 
     cells: int
-    actor: str
+    actor: str  # the actor node's executable: expert or policy
     domain_id: int
     log_dir: Path
+    actor_args: list[str] = field(default_factory=list)  # e.g. -p checkpoint:=...
     record_dir: Path | None = None
     record_topics: list[str] | None = None
     processes: list[NodeProcess] = field(default_factory=list)
@@ -96,7 +97,7 @@ class Graph:
                 if self.record_topics:
                     extra += ["-p", "topics:=[" + ",".join(self.record_topics) + "]"]
                 self.spawn(cell, "recorder", extra)
-            self.spawn(cell, self.actor, [])
+            self.spawn(cell, self.actor, self.actor_args)
 
     def spawn(self, cell: int, name: str, args: list[str]) -> NodeProcess:
         """Start one node process in /cell_<cell> with its parameter file."""
@@ -148,31 +149,42 @@ class CellEpisode:
 
 
 class Driver(Node):
-    """Resets cells and collects their pick results."""
+    """Resets cells and collects their pick results.
+
+    Results and episode events are kept by (cell, episode id) as they arrive: an actor
+    may pick before the reset's answer (which names the episode id) reaches the driver.
+    """
 
     def __init__(self, cells: int) -> None:
         super().__init__("pickcell_up")
         self.reset_clients = [self.create_client(ResetScene, f"/cell_{c}/reset_scene") for c in range(cells)]
         self.episodes: dict[int, CellEpisode] = {}
+        self.episode_ids: dict[int, int] = {}
+        self.results: dict[tuple[int, int], list[PickResult]] = {}  # (cell, episode id) -> results so far
+        self.ended_s: dict[tuple[int, int], float] = {}  # (cell, episode id) -> when its end was seen
         for c in range(cells):
             self.create_subscription(PickResult, f"/cell_{c}/pick_result", lambda m, c=c: self.on_result(c, m), RESULTS)
             self.create_subscription(EpisodeEvent, f"/cell_{c}/episode", lambda m, c=c: self.on_event(c, m), LATCHED)
-        self.episode_ids: dict[int, int] = {}
 
     def on_result(self, cell: int, msg: PickResult) -> None:
-        ep = self.episodes.get(cell)
-        if ep is not None and msg.episode == self.episode_ids.get(cell):
-            ep.results.append(msg)
+        self.results.setdefault((cell, msg.episode), []).append(msg)
 
     def on_event(self, cell: int, msg: EpisodeEvent) -> None:
-        ep = self.episodes.get(cell)
-        if ep is not None and msg.event == EpisodeEvent.ENDED and msg.episode == self.episode_ids.get(cell) and not ep.ended:
-            ep.ended, ep.wall_s = True, time.perf_counter() - ep.started_s
+        if msg.event == EpisodeEvent.ENDED:
+            self.ended_s.setdefault((cell, msg.episode), time.perf_counter())
+
+    def assign(self, cell: int, episode_id: int) -> None:
+        """The reset of ``cell`` answered: its episode is ``episode_id``."""
+        self.episode_ids[cell] = episode_id
+        self.episodes[cell].results = self.results.setdefault((cell, episode_id), [])
 
     def complete(self, cell: int) -> bool:
         """The episode has ended and all its results are in."""
-        ep = self.episodes[cell]
-        return ep.ended and len(ep.results) >= (ep.results[-1].step + 1 if ep.results else 0)
+        key, ep = (cell, self.episode_ids.get(cell)), self.episodes[cell]
+        if key not in self.ended_s:
+            return False
+        ep.ended, ep.wall_s = True, self.ended_s[key] - ep.started_s
+        return len(ep.results) >= (ep.results[-1].step + 1 if ep.results else 0)
 
 
 def wait_until(driver: Driver, graph: Graph, condition: Callable[[], bool], timeout_s: float, what: str) -> None:
@@ -244,7 +256,7 @@ def run(
                 answer = future.result()
                 if not answer.success:
                     raise GraphError(f"/cell_{c} refused the reset: {answer.message}")
-                driver.episode_ids[c] = answer.episode
+                driver.assign(c, answer.episode)
             seen = dict.fromkeys(futures, 0)
 
             def all_done(cells=tuple(futures), seen=seen) -> bool:
