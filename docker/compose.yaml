@@ -24,3 +24,9 @@ services:
   expert:
     <<: *node
     command: ["ros2", "run", "pickcell", "expert", "--ros-args", "-r", "__ns:=/cell_0", "--params-file", "/ws/src/params/expert.yaml"]
+  policy:  # the learned actor instead of the expert: docker-compose --profile learned up (and stop expert)
+    <<: *node
+    profiles: ["learned"]
+    volumes: ["${PICKCELL_CHECKPOINTS:-../runs}:/ws/runs:ro"]
+    command: ["ros2", "run", "pickcell", "policy", "--ros-args", "-r", "__ns:=/cell_0", "--params-file", "/ws/src/params/policy.yaml",
+              "-p", "checkpoint:=/ws/runs/${PICKCELL_CHECKPOINT:-bc/step_00001000.safetensors}"]

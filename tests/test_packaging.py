@@ -12,14 +12,15 @@ import pytest
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
-NODES = ("executor", "camera", "reward", "expert", "recorder")
+NODES = ("executor", "camera", "reward", "expert", "policy", "recorder")
 
 
 def test_launch_file_starts_every_cell_node_with_its_params():
     tree = ast.parse((ROOT / "packages/pickcell/launch/cell.launch.py").read_text())
-    nodes = next(n for n in ast.walk(tree) if isinstance(n, ast.Assign) and getattr(n.targets[0], "id", "") == "NODES")
-    names = ast.literal_eval(nodes.value)
-    assert set(names) == {"executor", "camera", "reward", "expert"}
+    assigns = [n for n in ast.walk(tree) if isinstance(n, ast.Assign) and isinstance(n.targets[0], ast.Name)]
+    tables = {n.targets[0].id: ast.literal_eval(n.value) for n in assigns if n.targets[0].id in ("NODES", "ACTORS")}
+    names = tables["NODES"] + tables["ACTORS"]
+    assert set(names) == {"executor", "camera", "reward", "expert", "policy"}
     installed = ROOT / "install/pickcell/share/pickcell"
     assert (installed / "launch/cell.launch.py").is_file()
     for name in names:
@@ -54,7 +55,7 @@ def test_compose_file_is_valid_and_has_one_service_per_node():
     proc = subprocess.run(["docker-compose", "-f", str(ROOT / "docker/compose.yaml"), "config"], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     services = yaml.safe_load(proc.stdout)["services"]
-    assert set(services) == {"executor", "camera", "reward", "expert"}
+    assert set(services) == {"executor", "camera", "reward", "expert", "policy"}
     for name, service in services.items():
         assert service["command"][:4] == ["ros2", "run", "pickcell", name]
         assert service["ipc"] == "host"

@@ -29,6 +29,7 @@ setup(
             "camera = pickcell.camera_node:main",
             "executor = pickcell.executor_node:main",
             "expert = pickcell.expert_node:main",
+            "policy = pickcell.policy_node:main",
             "reward = pickcell.reward_node:main",
             "recorder = pickcell.recorder_node:main",
         ]

@@ -1,8 +1,9 @@
 """One picking cell on a ROS 2 Jazzy install: `ros2 launch pickcell cell.launch.py`.
 
-Starts executor, camera, reward and the actor (expert) in namespace `namespace`, each
-with its parameter file from share/pickcell/params (override with params_dir:=...).
-In the venv, `pickcell up` does the same with its own process handling.
+Starts executor, camera, reward and the actor in namespace `namespace`, each with its
+parameter file from share/pickcell/params (override with params_dir:=...). The actor is
+the scripted expert (actor:=expert) or the learned Q-map policy (actor:=policy
+checkpoint:=PATH). In the venv, `pickcell up` does the same with its own process handling.
 """
 
 import os
@@ -10,32 +11,40 @@ import os
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
-from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
+from launch.conditions import IfCondition
+from launch.substitutions import EqualsSubstitution, LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
 
-NODES = ("executor", "camera", "reward", "expert")
+NODES = ("executor", "camera", "reward")
+ACTORS = ("expert", "policy")  # one of them runs, chosen by actor:=
+
+
+def _node(name: str, params_dir: LaunchConfiguration, namespace: LaunchConfiguration, **kwargs) -> Node:
+    parameters = [PathJoinSubstitution([params_dir, f"{name}.yaml"]), *kwargs.pop("overrides", [])]
+    return Node(package="pickcell", executable=name, name=name, namespace=namespace, parameters=parameters, output="screen", **kwargs)
 
 
 def generate_launch_description() -> LaunchDescription:
     """The cell's nodes, namespaced, with their parameter files."""
     default_params = os.path.join(get_package_share_directory("pickcell"), "params")
-    namespace = LaunchConfiguration("namespace")
-    params_dir = LaunchConfiguration("params_dir")
-    nodes = [
-        Node(
-            package="pickcell",
-            executable=name,
-            name=name,
-            namespace=namespace,
-            parameters=[PathJoinSubstitution([params_dir, f"{name}.yaml"])],
-            output="screen",
+    namespace, params_dir, actor = LaunchConfiguration("namespace"), LaunchConfiguration("params_dir"), LaunchConfiguration("actor")
+    nodes = [_node(name, params_dir, namespace) for name in NODES]
+    nodes.append(_node("expert", params_dir, namespace, condition=IfCondition(EqualsSubstitution(actor, "expert"))))
+    nodes.append(
+        _node(
+            "policy",
+            params_dir,
+            namespace,
+            condition=IfCondition(EqualsSubstitution(actor, "policy")),
+            overrides=[{"checkpoint": LaunchConfiguration("checkpoint")}],
         )
-        for name in NODES
-    ]
+    )
     return LaunchDescription(
         [
             DeclareLaunchArgument("namespace", default_value="cell_0", description="ROS namespace of the cell"),
             DeclareLaunchArgument("params_dir", default_value=default_params, description="Folder of <node>.yaml files"),
+            DeclareLaunchArgument("actor", default_value="expert", choices=list(ACTORS), description="The cell's actor"),
+            DeclareLaunchArgument("checkpoint", default_value="", description="actor:=policy: the .safetensors checkpoint"),
             *nodes,
         ]
     )

@@ -27,6 +27,12 @@ class RenderPath(enum.StrEnum):
 
 
 class Actor(enum.StrEnum):
-    """Actors of the node graph."""
+    """Actors of the node graph: the scripted expert, or the learned Q-map policy."""
 
     expert = "expert"
+    learned = "learned"
+
+    @property
+    def node(self) -> str:
+        """The executable of this actor."""
+        return {"expert": "expert", "learned": "policy"}[self.value]

@@ -78,7 +78,8 @@ def _graph_args(cells: int, domain_id: int | None, log_dir: Path) -> dict:
 @app.command()
 def up(
     cells: Annotated[int, typer.Option(min=1, max=16, help="Cells side by side, each with its own world (/cell_0 ...).")] = 1,
-    policy: Annotated[Actor, typer.Option(help="The actor node of each cell.")] = Actor.expert,
+    policy: Annotated[Actor, typer.Option(help="The actor node of each cell: the scripted expert or the learned policy.")] = Actor.expert,
+    checkpoint: Annotated[Path | None, typer.Option(help="learned: the bc/dql/ursfo checkpoint the policy node acts with.")] = None,
     episodes: Annotated[int, typer.Option(min=1, help="Episodes per cell.")] = 1,
     seed: Annotated[int, typer.Option(min=0, help="Seed of the first episode; cell c of episode e gets seed + e * cells + c.")] = 0,
     mode: Annotated[Mode, typer.Option(help="side: side picks only; side_top: top picks below z = 0.5 m.")] = Mode.side,
@@ -90,7 +91,11 @@ def up(
     """Start every node of the cell(s) as its own process, run episodes, stop cleanly."""
     from pickcell import bringup
 
-    graph = bringup.Graph(actor=policy.value, record_dir=record, **_graph_args(cells, domain_id, log_dir))
+    if (policy is Actor.learned) != (checkpoint is not None):
+        typer.echo("error: --checkpoint goes with --policy learned, and --policy learned needs it", err=True)
+        raise typer.Exit(2)
+    actor_args = [] if checkpoint is None else ["-p", f"checkpoint:={checkpoint.resolve()}"]
+    graph = bringup.Graph(actor=policy.node, actor_args=actor_args, record_dir=record, **_graph_args(cells, domain_id, log_dir))
 
     def report(s: dict) -> None:
         if as_json:

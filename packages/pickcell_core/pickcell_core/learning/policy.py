@@ -46,13 +46,17 @@ class QMapPolicy:
 
     def act(self, obs: np.ndarray, epsilon: float = 0.0, rng: np.random.Generator | None = None) -> tuple[int, int]:
         """The pick pixel (row, col): arg-max, or with probability ``epsilon`` a random one."""
-        h, w = obs.shape[:2]
         if epsilon > 0.0:
             if rng is None:
                 raise ValueError("an exploring act needs a random generator")
             if rng.random() < epsilon:
-                return int(rng.integers(h)), int(rng.integers(w))
+                return random_pixel(obs.shape[:2], rng)
         return greedy_pixel(self.q_values(obs))
+
+
+def random_pixel(shape: tuple[int, int], rng: np.random.Generator) -> tuple[int, int]:
+    """A uniformly random (row, col) of an image of ``shape``."""
+    return int(rng.integers(shape[0])), int(rng.integers(shape[1]))
 
 
 def greedy_pixel(q: np.ndarray) -> tuple[int, int]:

@@ -1,0 +1,100 @@
+"""policy: the learned actor, a Q-map network choosing the pick pixel of each new frame.
+
+Loads a bc/dql/ursfo checkpoint; greedy by default, epsilon-greedy while a trainer sets
+``epsilon`` (a ROS parameter, changeable at run time). For every colour frame it acts on
+it publishes the Q map as a colour image (``policy/q_map``, rgb8, same stamp and frame
+as the observation; view it in rqt_image_view or Foxglove). A checkpoint path published
+on ``policy/weights`` (latched) replaces the weights without a restart.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.qos import qos_profile_sensor_data
+from sensor_msgs.msg import Image
+from std_msgs.msg import Header, String
+
+from pickcell import runtime
+from pickcell.actor import OBS_SIZE, ActorNode
+from pickcell.conversions import image_msg
+from pickcell.params import Param, ParameterError
+from pickcell.qos import LATCHED
+from pickcell_core.learning.checkpoint import CheckpointMismatchError
+from pickcell_core.learning.device import DEVICES, resolve_device
+from pickcell_core.learning.policy import QMapPolicy, greedy_pixel, random_pixel
+
+PARAMS = (
+    OBS_SIZE,
+    Param("checkpoint", "", "Path of the bc/dql/ursfo .safetensors checkpoint to act with"),
+    Param("epsilon", 0.0, "Probability of a uniformly random pixel instead of the arg-max (0: greedy)", 0.0, 1.0),
+    Param("seed", 0, "Seeds the exploration", 0, 2**31 - 1),
+    Param("device", "cpu", "Where the network runs (auto: CUDA when present)", choices=DEVICES),
+    Param("frame_id", "camera_color_optical_frame", "Frame of the Q-map image (the observation's)"),
+)
+
+
+def heat_image(q: np.ndarray) -> np.ndarray:
+    """An (H, W) value map as an (H, W, 3) uint8 RGB image (jet colour map, min..max)."""
+    span = float(q.max() - q.min())
+    scaled = np.zeros(q.shape, np.uint8) if span == 0.0 else ((q - q.min()) / span * 255.0).astype(np.uint8)
+    return cv2.cvtColor(cv2.applyColorMap(scaled, cv2.COLORMAP_JET), cv2.COLOR_BGR2RGB)
+
+
+class PolicyNode(ActorNode):
+    """Sends the Q-map policy's pick for each new colour frame."""
+
+    def __init__(self) -> None:
+        super().__init__("policy", ("rgb",), PARAMS)
+        p = self.params
+        self.device = resolve_device(p["device"])
+        self.policy = self.load(p["checkpoint"])
+        self.epsilon, self.rng = p["epsilon"], np.random.default_rng(p["seed"])
+        self.add_on_set_parameters_callback(self.on_set_parameters)
+        self.q_map_pub = self.create_publisher(Image, "policy/q_map", qos_profile_sensor_data)
+        self.create_subscription(String, "policy/weights", self.on_weights, LATCHED)
+
+    def load(self, path: str) -> QMapPolicy:
+        """The policy of a checkpoint; ParameterError naming the problem."""
+        if not path:
+            raise ParameterError(f"node '{self.get_name()}' needs parameter 'checkpoint' (-p checkpoint:=PATH.safetensors)")
+        try:
+            policy = QMapPolicy.from_checkpoint(Path(path), self.device)
+        except (FileNotFoundError, IsADirectoryError, CheckpointMismatchError, ValueError) as err:
+            raise ParameterError(f"parameter 'checkpoint' of node '{self.get_name()}' ({path!r}): {err}") from err
+        if int(policy.meta.get("obs_size", self.obs_size)) != self.obs_size:
+            raise ParameterError(f"checkpoint {path} was trained on {policy.meta['obs_size']} px frames, obs_size is {self.obs_size}")
+        return policy
+
+    def on_set_parameters(self, params) -> SetParametersResult:
+        for param in params:
+            if param.name == "epsilon":
+                self.epsilon = param.value
+            elif param.name != "seed":
+                return SetParametersResult(successful=False, reason=f"'{param.name}' is fixed at start-up")
+        return SetParametersResult(successful=True)
+
+    def on_weights(self, msg: String) -> None:
+        try:
+            self.policy = self.load(msg.data)
+        except ParameterError as err:
+            self.get_logger().error(f"kept the current weights: {err}")
+            return
+        self.get_logger().info(f"loaded weights of step {self.policy.meta.get('step')} from {msg.data}")
+
+    def choose(self, stamp: tuple[int, int], parts: dict) -> tuple[int, int]:
+        q = self.policy.q_values(parts["rgb"])
+        header = Header(frame_id=self.params["frame_id"])
+        header.stamp.sec, header.stamp.nanosec = stamp
+        self.q_map_pub.publish(image_msg(heat_image(q), "rgb8", header))
+        if self.epsilon > 0.0 and self.rng.random() < self.epsilon:
+            return random_pixel(q.shape, self.rng)
+        return greedy_pixel(q)
+
+
+def main() -> None:
+    """ros2 run pickcell policy"""
+    runtime.run(PolicyNode)

@@ -1,0 +1,9 @@
+# Parameters of the policy node (the learned Q-map actor).
+/**/policy:
+  ros__parameters:
+    obs_size: 160                           # as the camera's and the checkpoint's
+    checkpoint: ""                          # path of a bc/dql/ursfo .safetensors checkpoint (required)
+    epsilon: 0.0                            # 0: greedy; the trainer raises it while exploring
+    seed: 0                                 # seeds the exploration
+    device: cpu                             # auto | cpu | cuda
+    frame_id: camera_color_optical_frame    # of the Q-map image
