@@ -44,6 +44,11 @@ def episode_bags(folder: Path) -> list[Path]:
     return bags
 
 
+def episode_seeds(folder: Path, max_episodes: int | None = None) -> list[int]:
+    """Seeds of the recorded episodes, from the bag names (episode_<N>_seed_<S>)."""
+    return [int(b.name.rsplit("_seed_", 1)[1]) for b in episode_bags(folder)[:max_episodes] if "_seed_" in b.name]
+
+
 def _image(msg) -> np.ndarray:
     if msg.encoding != "rgb8":
         raise ValueError(f"expected rgb8 colour frames, got {msg.encoding!r}")

@@ -4,7 +4,7 @@
 prefixes such as ``qnet.`` and ``optim.qnet.``); ``<name>.json`` holds what they are:
 algorithm, step, config, network shape and anything the trainer needs to resume. Both
 are written to a temporary file and renamed, the tensors first, so a reader never sees
-a half-written pair. No pickle: tensors through safetensors, the rest as JSON.
+a half-written pair: tensors through safetensors, the rest as JSON; no Python objects are deserialised.
 """
 
 from __future__ import annotations
@@ -73,9 +73,10 @@ def check_compatible(meta: dict, algorithm: str | tuple[str, ...] | None, shape:
 
 
 def newest(folder: Path) -> Path | None:
-    """The checkpoint with the highest step in ``folder`` (by its JSON), or None."""
+    """The training checkpoint (step_<N>) with the highest step in ``folder`` (by its
+    JSON), or None; actor.safetensors (weights for the nodes, no optimiser) is not one."""
     best, best_step = None, -1
-    for meta_path in Path(folder).glob("*.json"):
+    for meta_path in Path(folder).glob("step_*.json"):
         tensors = meta_path.with_suffix(SUFFIX)
         if not tensors.is_file():
             continue

@@ -5,7 +5,8 @@ numbers, not two images: an episode of 42 attempts stores 43 frames. A rendered
 160x160 frame of the wall compresses about 14x at zlib level 1, which puts 2x10^5
 transitions at about 1.2 GB (bench/bench_learning.py measures it). The oldest transitions
 go first when full, and a frame goes once no transition refers to it. The task reward f is
-stored; a shaped reward is computed from it per sampled minibatch.
+stored; a shaped reward is computed from it per sampled minibatch. Several cells can
+feed one buffer at once: each is a ``stream`` with its own current observation.
 """
 
 from __future__ import annotations
@@ -40,7 +41,7 @@ class ReplayBuffer:
         self.frames: dict[int, bytes] = {}  # frame number -> compressed frame
         self.next_frame = 0  # number the next stored frame gets
         self.oldest_frame = 0  # frames below this number are gone
-        self.current: int | None = None  # frame number of s for the next transition
+        self.current: dict[int, int] = {}  # stream -> frame number of s for its next transition
         self.obs_ids = np.zeros(self.capacity, np.int64)
         self.next_ids = np.zeros(self.capacity, np.int64)
         self.actions = np.zeros((self.capacity, 2), np.int64)
@@ -64,25 +65,30 @@ class ReplayBuffer:
     def _load(self, numbers: np.ndarray) -> np.ndarray:
         return np.stack([np.frombuffer(zlib.decompress(self.frames[int(n)]), np.uint8).reshape(self.frame_shape) for n in numbers])
 
-    def start_episode(self, frame: np.ndarray) -> None:
-        """The first observation of an episode: s of its first transition."""
-        self.current = self._store(frame)
+    def start_episode(self, frame: np.ndarray, stream: int = 0) -> None:
+        """The first observation of an episode of ``stream``: s of its first transition."""
+        self.current[stream] = self._store(frame)
 
-    def add(self, action: tuple[int, int], reward: float, next_frame: np.ndarray, done: bool) -> None:
-        """The step from the current observation: a, f, s' and whether the episode ended."""
-        if self.current is None:
+    def add(self, action: tuple[int, int], reward: float, next_frame: np.ndarray, done: bool, stream: int = 0) -> None:
+        """The step from the current observation of ``stream``: a, f, s' and whether the episode ended."""
+        if stream not in self.current:
             raise RuntimeError("start_episode(frame) before adding transitions (and after a done one)")
+        current = self.current[stream]
         slot = self.added % self.capacity
         if self.added >= self.capacity:  # evict the oldest transition and frames only it used
-            self._forget_before(int(self.obs_ids[(slot + 1) % self.capacity]) if self.capacity > 1 else self.current)
+            self._forget_before(int(self.obs_ids[(slot + 1) % self.capacity]) if self.capacity > 1 else current)
         nxt = self._store(next_frame)
-        self.obs_ids[slot], self.next_ids[slot] = self.current, nxt
+        self.obs_ids[slot], self.next_ids[slot] = current, nxt
         self.actions[slot] = action
         self.rewards[slot], self.dones[slot] = reward, float(done)
         self.added += 1
-        self.current = None if done else nxt
+        if done:
+            del self.current[stream]
+        else:
+            self.current[stream] = nxt
 
     def _forget_before(self, first_kept: int) -> None:
+        first_kept = min(first_kept, *self.current.values()) if self.current else first_kept  # a stream's s stays
         for number in range(self.oldest_frame, first_kept):
             self.frames.pop(number, None)
         self.oldest_frame = max(self.oldest_frame, first_kept)

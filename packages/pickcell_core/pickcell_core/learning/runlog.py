@@ -40,6 +40,7 @@ class RunLog:
             return None
         tensors, meta = checkpoint.load(path, learner.device)
         learner.load_state(tensors, meta)
+        print(f"resumed {meta['algorithm']} at step {learner.step} from {path}", flush=True)
         return meta
 
     def close(self) -> None:

@@ -1,6 +1,7 @@
-"""In-process training loops (no ROS): BC from demonstrations, DQL/URSfO on a PickingCell.
+"""Training loops (no ROS): BC from demonstrations; DQL/URSfO as an ``RLRun`` fed with
+transitions, here by an in-process PickingCell (the trainer node feeds it from the graph).
 
-Both resume from the newest checkpoint in the output folder (step, weights, optimiser,
+All resume from the newest checkpoint in the output folder (step, weights, optimiser,
 random state, lambda2 through the step). The replay memory is not persisted: after a
 resume it refills, and updates wait until it holds ``seed_steps`` transitions again.
 Training episodes take seeds first_seed, first_seed + 1, ... (below the evaluation range).
@@ -8,9 +9,11 @@ Training episodes take seeds first_seed, first_seed + 1, ... (below the evaluati
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
 from tqdm import tqdm
 
 from pickcell_core.data.demos import Demonstrations
@@ -25,9 +28,17 @@ LOG_EVERY = 10
 
 
 def train_bc(
-    learner: BC, demos: Demonstrations, steps: int, out_dir: Path, checkpoint_every: int, seeds_used: list[int], progress: bool = True
+    learner: BC,
+    demos: Demonstrations,
+    steps: int,
+    out_dir: Path,
+    checkpoint_every: int,
+    seeds_used: list[int],
+    progress: bool = True,
+    on_checkpoint: Callable[[Path], None] | None = None,
 ) -> Path:
-    """Train until ``learner.step == steps``; the last checkpoint's path."""
+    """Train until ``learner.step == steps``; the last checkpoint's path (each one also
+    goes to ``on_checkpoint``)."""
     log = RunLog(out_dir)
     log.resume(learner)
     extra = {"obs_size": int(demos.obs.shape[1]), "seeds_used": sorted(set(seeds_used)), "demo_episodes": demos.episodes}
@@ -41,10 +52,91 @@ def train_bc(
                     bar.set_postfix(loss=f"{metrics['loss']:.3f}")
                 if learner.step % checkpoint_every == 0 or learner.step == steps:
                     path = log.save(learner, extra)
+                    if on_checkpoint:
+                        on_checkpoint(path)
                 bar.update()
     finally:
         log.close()
     return path if path is not None else checkpoint.newest(Path(out_dir))
+
+
+def make_rl_learner(algorithm: str, options: dict, obs_size: int, device, expert_obs: Path | None = None):
+    """A DoubleDQN (dql) or URSfO (ursfo, with the expert pairs of the bags in ``expert_obs``)
+    from config ``options`` (DQLConfig / URSfOConfig fields; others are ignored)."""
+    from dataclasses import fields
+
+    from pickcell_core.data.demos import expert_observations, expert_pairs
+    from pickcell_core.learning.double_dqn import DoubleDQN, DQLConfig
+    from pickcell_core.learning.ursfo import URSfO, URSfOConfig
+
+    if algorithm not in ("dql", "ursfo"):
+        raise ValueError(f"algorithm must be dql or ursfo, got {algorithm!r}")
+    cls = DQLConfig if algorithm == "dql" else URSfOConfig
+    cfg = cls(**{f.name: options[f.name] for f in fields(cls) if f.name in options})
+    if algorithm == "dql":
+        if expert_obs is not None:
+            raise ValueError("expert observations are for ursfo; dql learns from the task reward only")
+        return DoubleDQN(cfg, device)
+    if expert_obs is None:
+        raise ValueError("ursfo needs expert observations: a folder of expert episode bags")
+    obs, nxt = expert_pairs(expert_observations(expert_obs))
+    if obs.shape[1] != obs_size:
+        raise ValueError(f"expert frames are {obs.shape[1]} px, training runs at {obs_size} px")
+    learner = URSfO(cfg, obs_size, device)
+    learner.set_expert(obs, nxt)
+    return learner
+
+
+class RLRun:
+    """What each transition does to a DQL/URSfO run, wherever the transitions come from
+    (an in-process cell here, the cells of the node graph in the trainer node): into the
+    replay, an update when one is due, metrics, a checkpoint every ``checkpoint_every`` steps.
+    Resumes from the newest checkpoint in ``out_dir``; the replay starts empty."""
+
+    def __init__(self, learner, out_dir: Path, checkpoint_every: int, obs_size: int, meta: Callable[[], dict]) -> None:
+        self.learner, self.checkpoint_every, self.meta = learner, checkpoint_every, meta
+        self.log = RunLog(out_dir)
+        resumed = self.log.resume(learner) or {}
+        self.episodes = int(resumed.get("episodes", 0))  # episodes finished, over every cell
+        self.replay = ReplayBuffer(learner.cfg.replay_size, (obs_size, obs_size, 3), seed=learner.cfg.seed + self.episodes)
+        self.warm_up = max(learner.cfg.batch_size, learner.cfg.seed_steps)
+        self.returns: dict[int, float] = {}  # stream -> return of its episode so far
+        self.last_checkpoint: Path | None = None
+
+    def start_episode(self, frame: np.ndarray, stream: int = 0) -> None:
+        """The first observation of an episode of ``stream`` (a cell)."""
+        self.replay.start_episode(frame, stream)
+        self.returns[stream] = 0.0
+
+    def step(self, pixel: tuple[int, int], reward: float, next_frame: np.ndarray, done: bool, stream: int = 0) -> Path | None:
+        """One environment step: replay, update if due, checkpoint if due (its path)."""
+        learner = self.learner
+        learner.step += 1
+        self.replay.add(pixel, reward, next_frame, done, stream)
+        self.returns[stream] = self.returns.get(stream, 0.0) + reward
+        if learner.update_due() and len(self.replay) >= self.warm_up:
+            metrics = learner.learn(self.replay)
+            if learner.step % LOG_EVERY == 0:
+                self.log.log(learner.step, "train", metrics | {"epsilon": learner.epsilon()})
+        return self.save() if learner.step % self.checkpoint_every == 0 else None
+
+    def end_episode(self, picked: int, seed: int, stream: int = 0) -> None:
+        """Log a finished training episode."""
+        self.log.log(self.learner.step, "episode", {"picked": picked, "return": self.returns.pop(stream, 0.0), "seed": seed})
+        self.episodes += 1
+
+    def save(self) -> Path:
+        """Checkpoint now (learner state + ``meta()``)."""
+        self.last_checkpoint = self.log.save(self.learner, self.meta() | {"episodes": self.episodes})
+        return self.last_checkpoint
+
+    def close(self) -> Path | None:
+        """Checkpoint the final step if it is not yet; close the logs; the last checkpoint."""
+        newest = checkpoint.newest(self.log.out_dir)
+        if newest is None or json.loads(newest.with_suffix(".json").read_text())["step"] != self.learner.step:
+            self.save()
+        self.log.close()
+        return self.last_checkpoint or newest
 
 
 def train_rl(
@@ -60,56 +152,43 @@ def train_rl(
     on_eval: Callable[[int, dict], None] | None = None,
     progress: bool = True,
 ) -> Path:
-    """DQL or URSfO (``learner``: DoubleDQN or URSfO) for ``steps`` environment steps;
-    evaluates greedily on ``eval_scenes`` fixed unseen scenes every ``eval_every`` steps."""
-    log = RunLog(out_dir)
-    meta = log.resume(learner) or {}
-    episode = int(meta.get("episodes", 0))
-    replay = ReplayBuffer(learner.cfg.replay_size, (obs_size, obs_size, 3), seed=learner.cfg.seed + episode)
+    """DQL or URSfO (``learner``: DoubleDQN or URSfO) for ``steps`` environment steps on an
+    in-process cell; evaluates greedily on ``eval_scenes`` fixed unseen scenes every
+    ``eval_every`` steps."""
     cell = PickingCell(obs_size)
-    warm_up = max(learner.cfg.batch_size, learner.cfg.seed_steps)
-    path = None
-
-    def extra() -> dict:
-        return {"obs_size": obs_size, "mode": mode, "episodes": episode, "seeds_used": list(range(first_seed, first_seed + episode + 1))}
+    run = RLRun(
+        learner,
+        out_dir,
+        checkpoint_every,
+        obs_size,
+        lambda: {"obs_size": obs_size, "mode": mode, "seeds_used": list(range(first_seed, first_seed + run.episodes + 1))},
+    )
 
     def start_episode() -> None:
-        cell.reset(first_seed + episode, mode)
-        replay.start_episode(cell.frame.rgb)
+        cell.reset(first_seed + run.episodes, mode)
+        run.start_episode(cell.frame.rgb)
 
     try:
         start_episode()
-        episode_return = 0.0
         with tqdm(total=steps, initial=learner.step, unit="step", desc=learner.algorithm, disable=not progress) as bar:
             while learner.step < steps:
                 attempt = cell.pick(learner.act(cell.frame.rgb))
-                learner.step += 1
-                replay.add(attempt.pixel, attempt.reward, cell.frame.rgb, cell.done)
-                episode_return += attempt.reward
-                if learner.update_due() and len(replay) >= warm_up:
-                    metrics = learner.learn(replay)
-                    if learner.step % LOG_EVERY == 0:
-                        log.log(learner.step, "train", metrics | {"epsilon": learner.epsilon()})
+                run.step(attempt.pixel, attempt.reward, cell.frame.rgb, cell.done)
                 if cell.done:
-                    log.log(
-                        learner.step, "episode", {"picked": cell.episode.picked, "return": episode_return, "seed": first_seed + episode}
-                    )
+                    run.end_episode(cell.episode.picked, first_seed + run.episodes)
                     bar.set_postfix(picked=cell.episode.picked, eps=f"{learner.epsilon():.2f}")
-                    episode, episode_return = episode + 1, 0.0
                     start_episode()
                 if eval_every and learner.step % eval_every == 0:
                     result = evaluate(lambda obs: learner.policy.act(obs), eval_scenes, EVAL_FIRST_SEED, mode, obs_size)
-                    log.log(
+                    run.log.log(
                         learner.step,
                         "eval",
                         {"picked_per_scene": result["picked"] / eval_scenes, "percent_picked": result["percent_picked"]},
                     )
                     if on_eval:
                         on_eval(learner.step, result)
-                if learner.step % checkpoint_every == 0 or learner.step == steps:
-                    path = log.save(learner, extra())
                 bar.update()
     finally:
         cell.close()
-        log.close()
-    return path if path is not None else checkpoint.newest(Path(out_dir))
+        path = run.close()
+    return path
