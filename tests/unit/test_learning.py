@@ -95,6 +95,7 @@ def test_gradient_penalty_is_taken_at_the_real_pair():
 
 def test_style_reward():
     assert torch.allclose(style_reward(torch.tensor([1.0, -1.0, 3.0, 0.0])), torch.tensor([1.0, 0.0, 0.0, 0.75]))
+    assert np.allclose(style_reward(np.array([1.0, -1.0, 3.0, 0.0])), [1.0, 0.0, 0.0, 0.75])  # the reward node's numpy path
 
 
 def test_lambda2_schedules():

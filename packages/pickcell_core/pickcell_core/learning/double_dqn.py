@@ -134,6 +134,11 @@ class DoubleDQN:
         self.updates += 1
         return {"td_loss": loss.item(), "q_mean": q.mean().item(), "target_mean": y.mean().item(), "reward_mean": r.mean().item()}
 
+    def actor_state(self) -> tuple[dict[str, torch.Tensor], dict]:
+        """What a policy node loads: the online Q network, its shape, the step."""
+        tensors = {f"qnet.{k}": v for k, v in self.policy.net.state_dict().items()}
+        return tensors, {"algorithm": self.algorithm, "step": self.step, "network": self.policy.net.shape()}
+
     def state(self) -> tuple[dict[str, torch.Tensor], dict]:
         """Tensors and metadata of a checkpoint (online, target, optimiser, counters)."""
         tensors = {f"qnet.{k}": v for k, v in self.policy.net.state_dict().items()}

@@ -29,6 +29,7 @@ from pickcell_core.learning.double_dqn import DoubleDQN, DQLConfig
 from pickcell_core.learning.qmap import to_input
 from pickcell_core.learning.replay import Batch, ReplayBuffer
 from pickcell_core.learning.schedules import LAMBDA2_SCHEDULES, lambda2
+from pickcell_core.learning.style import style_reward
 
 FEATURE_DIM = 100
 HIDDEN = 1024
@@ -82,6 +83,26 @@ class Discriminator(nn.Module):
         return {"obs_size": self.obs_size, "in_channels": self.in_channels, "feature_dim": FEATURE_DIM, "hidden": HIDDEN}
 
 
+def load_discriminator(path, device: torch.device) -> Discriminator:
+    """The discriminator of a URSfO checkpoint (its ``disc.`` tensors)."""
+    tensors, meta = checkpoint.load(path, device)
+    shape = meta.get("discriminator")
+    if meta.get("algorithm") != "ursfo" or shape is None:
+        raise checkpoint.CheckpointMismatchError(f"{path} is a {meta.get('algorithm')!r} checkpoint without a discriminator (need ursfo)")
+    disc = Discriminator(int(shape["obs_size"]), int(shape["in_channels"])).to(device)
+    if disc.shape() != shape:
+        raise checkpoint.CheckpointMismatchError(f"discriminator is {shape} in {path}, {disc.shape()} here")
+    disc.load_state_dict({k[5:]: v for k, v in tensors.items() if k.startswith("disc.")})
+    return disc.eval()
+
+
+def score(disc: Discriminator, obs: np.ndarray, next_obs: np.ndarray) -> np.ndarray:
+    """(B,) D(s, s') of (B, H, W, 3) uint8 frame pairs, without gradients."""
+    device = next(disc.parameters()).device
+    with torch.no_grad():
+        return disc(to_input(torch.as_tensor(obs, device=device)), to_input(torch.as_tensor(next_obs, device=device))).cpu().numpy()
+
+
 def lsgan_loss(d_expert: torch.Tensor, d_agent: torch.Tensor) -> torch.Tensor:
     """Least-squares GAN loss: expert scores to +1, agent scores to -1."""
     return (d_expert - 1.0).pow(2).mean() + (d_agent + 1.0).pow(2).mean()
@@ -94,11 +115,6 @@ def gradient_penalty(d: Discriminator, x: torch.Tensor, next_x: torch.Tensor) ->
     grads = torch.autograd.grad(d(x, next_x).sum(), (x, next_x), create_graph=True)
     norm = torch.cat([g.flatten(1) for g in grads], dim=1).norm(dim=1)
     return (norm - 1.0).pow(2).mean()
-
-
-def style_reward(scores: torch.Tensor) -> torch.Tensor:
-    """max(0, 1 - (D - 1)^2 / 4): 1 at D = +1 (expert-like), 0 at D <= -1."""
-    return torch.clamp(1.0 - 0.25 * (scores - 1.0).pow(2), min=0.0)
 
 
 class URSfO:
@@ -157,9 +173,7 @@ class URSfO:
 
     def shaped_reward(self, batch: Batch) -> tuple[np.ndarray, np.ndarray]:
         """(r_tot, style term) of a minibatch with the current discriminator."""
-        with torch.no_grad():
-            scores = self.disc(self._x(batch.obs), self._x(batch.next_obs))
-        style = style_reward(scores).cpu().numpy()
+        style = style_reward(score(self.disc, batch.obs, batch.next_obs))
         return self.cfg.lambda1 * batch.reward + self.lambda2() * style, style
 
     def update(self, batch: Batch, expert_obs: np.ndarray, expert_next: np.ndarray) -> dict[str, float]:
@@ -188,6 +202,12 @@ class URSfO:
 
     def _x(self, obs: np.ndarray) -> torch.Tensor:
         return to_input(torch.as_tensor(obs, device=self.device))
+
+    def actor_state(self) -> tuple[dict[str, torch.Tensor], dict]:
+        """What the policy and discriminator nodes load: Q network and discriminator only."""
+        tensors, meta = self.dqn.actor_state()
+        meta["discriminator"] = self.disc.shape()
+        return tensors | {f"disc.{k}": v for k, v in self.disc.state_dict().items()}, meta
 
     def state(self) -> tuple[dict[str, torch.Tensor], dict]:
         """Tensors and metadata of a checkpoint (the DQN's, the discriminator's, the schedule)."""
