@@ -1,4 +1,7 @@
-# Parameters of the reward node (task reward f; the style term comes with learning).
+# Parameters of the reward node (r_tot = lambda1 * f + lambda2 * style).
 /**/reward:
   ros__parameters:
     lambda1: 1.0                            # weight of f in r_tot (paper: 1)
+    lambda2: 0.0                            # weight of the style term; the trainer sets it (URSfO schedule)
+    use_discriminator: false                # ask the discriminator for the style term (URSfO)
+    discriminator_service: /discriminator/score_transitions

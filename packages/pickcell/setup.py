@@ -30,6 +30,8 @@ setup(
             "executor = pickcell.executor_node:main",
             "expert = pickcell.expert_node:main",
             "policy = pickcell.policy_node:main",
+            "discriminator = pickcell.discriminator_node:main",
+            "trainer = pickcell.trainer_node:main",
             "reward = pickcell.reward_node:main",
             "recorder = pickcell.recorder_node:main",
         ]

@@ -57,14 +57,14 @@ def isolated_env(domain_id: int) -> dict[str, str]:
 class NodeProcess:
     """One node running as its own process."""
 
-    cell: int
+    cell: int | None  # None: a node of the whole graph (trainer, discriminator)
     name: str
     popen: subprocess.Popen
     log_path: Path
 
     def describe(self) -> str:
         """'node of /cell_i'."""
-        return f"{self.name} of /cell_{self.cell}"
+        return self.name if self.cell is None else f"{self.name} of /cell_{self.cell}"
 
     def log_tail(self, lines: int = 8) -> str:
         """The last lines the node wrote."""
@@ -80,7 +80,7 @@ class Graph:
     actor: str  # the actor node's executable: expert or policy
     domain_id: int
     log_dir: Path
-    actor_args: list[str] = field(default_factory=list)  # e.g. -p checkpoint:=...
+    node_args: dict[str, list[str]] = field(default_factory=dict)  # extra arguments by node, e.g. policy: -p checkpoint:=...
     record_dir: Path | None = None
     record_topics: list[str] | None = None
     processes: list[NodeProcess] = field(default_factory=list)
@@ -97,24 +97,28 @@ class Graph:
                 if self.record_topics:
                     extra += ["-p", "topics:=[" + ",".join(self.record_topics) + "]"]
                 self.spawn(cell, "recorder", extra)
-            self.spawn(cell, self.actor, self.actor_args)
+            self.spawn(cell, self.actor, [])
 
-    def spawn(self, cell: int, name: str, args: list[str]) -> NodeProcess:
-        """Start one node process in /cell_<cell> with its parameter file."""
+    def spawn(self, cell: int | None, name: str, args: list[str], console: bool = False) -> NodeProcess:
+        """Start one node process in /cell_<cell> (None: the root namespace) with its
+        parameter file; its output goes to a log file, its stderr to ours if ``console``."""
         exe = Path(sys.executable).with_name(name)
         params = params_dir() / f"{name}.yaml"
-        cmd = [str(exe), "--ros-args", "-r", f"__ns:=/cell_{cell}", "--params-file", str(params), *args]
-        log_path = self.log_dir / f"cell_{cell}_{name}.log"
+        namespace = "/" if cell is None else f"/cell_{cell}"
+        cmd = [str(exe), "--ros-args", "-r", f"__ns:={namespace}", "--params-file", str(params), *args, *self.node_args.get(name, [])]
+        log_path = self.log_dir / (f"{name}.log" if cell is None else f"cell_{cell}_{name}.log")
+        self.log_dir.mkdir(parents=True, exist_ok=True)
         log = log_path.open("w")
-        popen = subprocess.Popen(cmd, env=isolated_env(self.domain_id), stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        stderr = None if console else subprocess.STDOUT
+        popen = subprocess.Popen(cmd, env=isolated_env(self.domain_id), stdout=log, stderr=stderr, start_new_session=True)
         proc = NodeProcess(cell, name, popen, log_path)
         self.processes.append(proc)
         return proc
 
-    def check(self) -> None:
-        """GraphError naming the first node that has exited."""
+    def check(self, but: NodeProcess | None = None) -> None:
+        """GraphError naming the first node (other than ``but``) that has exited."""
         for proc in self.processes:
-            code = proc.popen.poll()
+            code = None if proc is but else proc.popen.poll()
             if code is not None:
                 raise GraphError(f"node {proc.describe()} exited with code {code}:\n{proc.log_tail()}")
 
@@ -278,3 +282,31 @@ def run(
         graph.stop()
         driver.destroy_node()
         rclpy.try_shutdown()
+
+
+def train(graph: Graph, trainer_args: list[str], out_dir: Path, discriminator: bool) -> int:
+    """Run the trainer node over ``graph``'s cells: start the trainer, and once it has
+    written its first weights (out_dir/actor.safetensors) the discriminator (ursfo) and
+    the cells with policy nodes acting on them; wait until the trainer exits; stop all.
+    With no cells (bc), the trainer alone. The trainer's exit code (its progress bar and
+    errors go to our stderr)."""
+    actor = Path(out_dir) / "actor.json"  # written after the weights
+    actor.unlink(missing_ok=True)
+    try:
+        trainer = graph.spawn(None, "trainer", trainer_args, console=True)
+        while graph.cells and not actor.exists():
+            if trainer.popen.poll() is not None:
+                return trainer.popen.returncode
+            time.sleep(0.1)
+        weights = ["-p", f"checkpoint:={actor.with_suffix('.safetensors').resolve()}"]
+        if discriminator and graph.cells:
+            graph.spawn(None, "discriminator", weights)
+        graph.node_args.setdefault("policy", []).extend(weights)
+        if graph.cells:
+            graph.start()
+        while trainer.popen.poll() is None:
+            graph.check(but=trainer)
+            time.sleep(0.2)
+        return trainer.popen.returncode
+    finally:
+        graph.stop()

@@ -1,8 +1,11 @@
 """`pickcell train bc|dql|ursfo` and `pickcell eval`: learning and evaluating pick policies.
 
-Training runs in-process here (`--in-process`, on the same PickingCell the env wraps);
-defaults are the paper's values (Table 3), as in params/. Checkpoints go to ``--out`` as
-``step_<N>.safetensors`` + ``.json``; a run started again on the same folder resumes.
+Training runs through the node graph by default: the trainer node, and for dql/ursfo
+``--cells`` cells (executor, camera, reward, policy) plus the discriminator (ursfo), as
+separate processes; ``--in-process`` runs the same algorithm on an in-process PickingCell
+without ROS. Defaults are the paper's values (Table 3), as in params/. Checkpoints go to
+``--out`` as ``step_<N>.safetensors`` + ``.json``; a run started again on the same folder
+resumes.
 """
 
 from __future__ import annotations
@@ -20,15 +23,46 @@ train_app = typer.Typer(no_args_is_help=True, help="Train a pick policy: bc, dql
 Device = Annotated[str, typer.Option(help="auto (CUDA when present), cpu or cuda.")]
 Steps = Annotated[int, typer.Option(min=1, help="Training steps: updates (bc) or environment steps (dql, ursfo).")]
 Out = Annotated[Path, typer.Option(help="Folder for checkpoints, metrics.jsonl and TensorBoard events (resumes if it has any).")]
-Width = Annotated[float, typer.Option(min=0.05, max=4.0, help="Q-map network width multiplier (1.0 = the paper's ResNet43-8s).")]
+Width = Annotated[
+    float,
+    typer.Option(
+        min=0.15, max=4.0, help="Q-map network width multiplier (1.0 = the paper's ResNet43-8s; narrower crashes oneDNN's CPU backward)."
+    ),
+]
 CheckpointEvery = Annotated[int, typer.Option(min=1, help="Steps between checkpoints.")]
-InProcess = Annotated[bool, typer.Option("--in-process", help="Train on the in-process PickingCell, without ROS.")]
+InProcess = Annotated[bool, typer.Option("--in-process", help="Train on an in-process PickingCell, without ROS (default: the node graph).")]
+LogDir = Annotated[Path, typer.Option(help="Graph runs: where each node's output goes.")]
 
 
-def _require_in_process(in_process: bool) -> None:
-    if not in_process:
-        typer.echo("error: training through the node graph (the trainer node) is not available yet; pass --in-process", err=True)
-        raise typer.Exit(2)
+def _through_graph(algorithm: str, params: dict, out: Path, cells: int, obs_size: int, log_dir: Path) -> None:
+    """Run the trainer node with ``params`` over ``cells`` cells; exit with its code."""
+    import os
+
+    from pickcell import bringup
+    from pickcell_core.learning import checkpoint
+
+    def value(v) -> str:
+        return ("true" if v else "false") if isinstance(v, bool) else str(v)
+
+    args = [a for k, v in params.items() for a in ("-p", f"{k}:={value(v)}")]
+    size = ["-p", f"obs_size:={obs_size}"]
+    domain = int(os.environ.get("ROS_DOMAIN_ID", 0)) or 1 + os.getpid() % 100
+    graph = bringup.Graph(cells=cells, actor="policy", domain_id=domain, log_dir=log_dir)
+    graph.node_args = {"camera": size, "executor": size, "policy": list(size)}
+    if algorithm == "ursfo":
+        graph.node_args["reward"] = ["-p", "use_discriminator:=true"]
+    try:
+        code = bringup.train(graph, args, out, discriminator=algorithm == "ursfo")
+    except bringup.GraphError as err:
+        typer.echo(f"error: {err}", err=True)
+        raise typer.Exit(1) from err
+    except KeyboardInterrupt:
+        typer.echo("interrupted: the graph was shut down (the run resumes from its newest checkpoint)", err=True)
+        raise typer.Exit(130) from None
+    if code != 0:
+        typer.echo(f"error: the trainer exited with code {code} (its log: {log_dir / 'trainer.log'})", err=True)
+        raise typer.Exit(code)
+    typer.echo(f"trained {algorithm} through the node graph: {checkpoint.newest(out)}")
 
 
 def _fail(err: Exception) -> None:
@@ -50,10 +84,15 @@ def train_bc(
     checkpoint_every: CheckpointEvery = 1000,
     device: Device = "auto",
     in_process: InProcess = False,
+    log_dir: LogDir = Path("runs/train-logs"),
 ) -> None:
     """Behavioural cloning from demonstration bags."""
-    _require_in_process(in_process)
-    from pickcell_core.data.demos import demonstrations
+    if not in_process:
+        params = {"algorithm": "bc", "demos": demos.resolve(), "steps": steps, "out_dir": out.resolve(), "batch_size": batch, "lr": lr}
+        params |= {"width": width, "augment": augment, "max_demos": max_demos or 0, "seed": seed}
+        _through_graph("bc", params | {"checkpoint_every": checkpoint_every, "device": device}, out, 0, 160, log_dir)
+        return
+    from pickcell_core.data.demos import demonstrations, episode_seeds
     from pickcell_core.learning.bc import BC, BCConfig
     from pickcell_core.learning.device import resolve_device, seed_everything
 
@@ -63,41 +102,19 @@ def train_bc(
         learner = BC(BCConfig(lr=lr, batch_size=batch, width=width, augment=augment, seed=seed), resolve_device(device))
         from pickcell_core.learning.train import train_bc as run
 
-        path = run(learner, data, steps, out, checkpoint_every, _demo_seeds(demos, max_demos))
+        path = run(learner, data, steps, out, checkpoint_every, episode_seeds(demos, max_demos))
     except (FileNotFoundError, ValueError) as err:
         _fail(err)
     typer.echo(f"trained bc on {len(data)} picks of {data.episodes} episodes for {steps} steps: {path}")
 
 
-def _demo_seeds(demos: Path, max_demos: int | None) -> list[int]:
-    """Seeds of the recorded episodes (from the bag names episode_NNNN_seed_S)."""
-    from pickcell_core.data.demos import episode_bags
-
-    return [int(b.name.rsplit("_seed_", 1)[1]) for b in episode_bags(demos)[:max_demos] if "_seed_" in b.name]
-
-
 def _train_rl(algorithm: str, options: dict, expert_obs: Path | None, rl: dict) -> None:
     from pickcell_core.learning.device import resolve_device, seed_everything
-    from pickcell_core.learning.train import train_rl
+    from pickcell_core.learning.train import make_rl_learner, train_rl
 
     try:
         seed_everything(options["seed"])
-        dev = resolve_device(rl.pop("device"))
-        if algorithm == "dql":
-            from pickcell_core.learning.double_dqn import DoubleDQN, DQLConfig
-
-            learner = DoubleDQN(DQLConfig(**options), dev)
-        else:
-            from pickcell_core.data.demos import expert_observations, expert_pairs
-            from pickcell_core.learning.ursfo import URSfO, URSfOConfig
-
-            if expert_obs is None:
-                raise ValueError("ursfo needs --expert-obs: a folder of expert episode bags")
-            learner = URSfO(URSfOConfig(**options), rl["obs_size"], dev)
-            obs, nxt = expert_pairs(expert_observations(expert_obs))
-            if obs.shape[1] != rl["obs_size"]:
-                raise ValueError(f"expert frames are {obs.shape[1]} px, training runs at --obs-size {rl['obs_size']}")
-            learner.set_expert(obs, nxt)
+        learner = make_rl_learner(algorithm, options, rl["obs_size"], resolve_device(rl.pop("device")), expert_obs)
         path = train_rl(learner, **rl)
     except (FileNotFoundError, ValueError) as err:
         _fail(err)
@@ -125,15 +142,16 @@ def _rl_command(algorithm: str):
         expert_obs: Annotated[Path | None, typer.Option(help="ursfo: folder of expert episode bags (only frames are read).")] = None,
         lambda2: Annotated[str, typer.Option(help="ursfo: lambda2 schedule v1 (0 -> 2) or v2 (2 -> 0).")] = "v1",
         lambda2_horizon: Annotated[int, typer.Option(min=0, help="ursfo: steps over which lambda2 changes.")] = 180_000,
-        eval_every: Annotated[int, typer.Option(min=0, help="Steps between greedy evaluations (0: none).")] = 126,
-        eval_scenes: Annotated[int, typer.Option(min=1, help="Unseen scenes per evaluation.")] = 1,
+        eval_every: Annotated[int, typer.Option(min=0, help="--in-process: steps between greedy evaluations (0: none).")] = 126,
+        eval_scenes: Annotated[int, typer.Option(min=1, help="--in-process: unseen scenes per evaluation.")] = 1,
         first_seed: Annotated[int, typer.Option(min=0, help="Seed of the first training episode.")] = 0,
         seed: Annotated[int, typer.Option(min=0, help="Seeds exploration, sampling and the initial weights.")] = 0,
         checkpoint_every: CheckpointEvery = 10_000,
         device: Device = "auto",
         in_process: InProcess = False,
+        cells: Annotated[int, typer.Option(min=1, max=16, help="Graph runs: cells to learn from.")] = 1,
+        log_dir: LogDir = Path("runs/train-logs"),
     ) -> None:
-        _require_in_process(in_process)
         options = {
             "lr": lr,
             "gamma": gamma,
@@ -151,8 +169,13 @@ def _rl_command(algorithm: str):
         }
         if algorithm == "ursfo":
             options |= {"lambda2_schedule": lambda2, "lambda2_horizon_steps": lambda2_horizon}
-        elif expert_obs is not None:
-            _fail(ValueError("--expert-obs is for ursfo; dql learns from the task reward only"))
+        if not in_process:
+            params = options | {"algorithm": algorithm, "steps": steps, "out_dir": out.resolve(), "checkpoint_every": checkpoint_every}
+            params |= {"mode": mode.value, "obs_size": obs_size, "first_seed": first_seed, "device": device, "cells": cells}
+            if expert_obs is not None:
+                params["expert_obs"] = expert_obs.resolve()
+            _through_graph(algorithm, params, out, cells, obs_size, log_dir)
+            return
         rl = {
             "steps": steps,
             "out_dir": out,

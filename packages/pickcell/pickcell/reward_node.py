@@ -1,20 +1,32 @@
-"""reward: the task reward service f(s, a) of the paper (the style term comes with learning).
+"""reward: the reward of a transition, r_tot = lambda1 * f + lambda2 * style.
 
-``compute_reward`` answers f = 1 - 2 * accuracy_error on a successful pick, else 0,
-the style term (0 until a discriminator is attached) and r_tot = lambda1 * f + style.
+``compute_reward`` answers the task reward f(s, a) = 1 - 2 * accuracy_error on a
+successful pick, else 0; with ``use_discriminator`` the style term
+max(0, 1 - (D(s, s') - 1)^2 / 4) from the discriminator service (URSfO), else 0; and
+r_tot. ``lambda2`` follows the trainer's schedule: the trainer sets it at run time.
 """
 
 from __future__ import annotations
 
+import numpy as np
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 
 from pickcell import runtime
 from pickcell.params import Param, declare_all
+from pickcell_core.learning.style import style_reward
 from pickcell_core.sim.cell import task_reward
 from pickcell_interfaces.msg import PickResult
-from pickcell_interfaces.srv import ComputeReward
+from pickcell_interfaces.srv import ComputeReward, ScoreTransitions
 
-PARAMS = (Param("lambda1", 1.0, "Weight of the task reward f in r_tot", 0.0, 100.0),)
+DISCRIMINATOR_WAIT_S = 1.0
+PARAMS = (
+    Param("lambda1", 1.0, "Weight of the task reward f in r_tot", 0.0, 100.0),
+    Param("lambda2", 0.0, "Weight of the style term in r_tot (set by the trainer as its schedule runs)", 0.0, 100.0),
+    Param("use_discriminator", False, "Ask the discriminator service for the style term (URSfO)"),
+    Param("discriminator_service", "/discriminator/score_transitions", "The discriminator's ScoreTransitions service"),
+)
 
 
 class RewardNode(Node):
@@ -22,16 +34,41 @@ class RewardNode(Node):
 
     def __init__(self) -> None:
         super().__init__("reward")
-        self.lambda1 = declare_all(self, PARAMS)["lambda1"]
+        p = declare_all(self, PARAMS)
+        self.lambda1, self.lambda2, self.use_discriminator = p["lambda1"], p["lambda2"], p["use_discriminator"]
+        self.add_on_set_parameters_callback(self.on_set_parameters)
+        # the discriminator's answer comes in on its own callback group while a request waits
+        self.disc_client = self.create_client(ScoreTransitions, p["discriminator_service"], callback_group=MutuallyExclusiveCallbackGroup())
         self.srv = self.create_service(ComputeReward, "compute_reward", self.on_request)
+
+    def on_set_parameters(self, params) -> SetParametersResult:
+        for param in params:
+            if param.name == "lambda2":
+                self.lambda2 = param.value
+            elif param.name == "lambda1":
+                self.lambda1 = param.value
+            else:
+                return SetParametersResult(successful=False, reason=f"'{param.name}' is fixed at start-up")
+        return SetParametersResult(successful=True)
 
     def on_request(self, request: ComputeReward.Request, response: ComputeReward.Response) -> ComputeReward.Response:
         response.task_reward = task_reward(request.result.outcome == PickResult.SUCCESS, request.result.accuracy_error_m)
-        response.style_reward = 0.0
-        response.total_reward = self.lambda1 * response.task_reward + response.style_reward
+        response.style_reward = self.style(request) if self.use_discriminator else 0.0
+        response.total_reward = self.lambda1 * response.task_reward + self.lambda2 * response.style_reward
         return response
+
+    def style(self, request: ComputeReward.Request) -> float:
+        """The style term of (s, s') from the discriminator; 0 (and a warning) without one."""
+        if not self.disc_client.wait_for_service(timeout_sec=DISCRIMINATOR_WAIT_S):
+            self.get_logger().warning("no discriminator service: style term 0")
+            return 0.0
+        answer = self.disc_client.call(ScoreTransitions.Request(states=[request.state], next_states=[request.next_state]))
+        if len(answer.scores) != 1:
+            self.get_logger().warning("the discriminator refused the pair (size or encoding): style term 0")
+            return 0.0
+        return float(style_reward(np.asarray(answer.scores))[0])
 
 
 def main() -> None:
     """ros2 run pickcell reward"""
-    runtime.run(RewardNode)
+    runtime.run(RewardNode, threads=2)

@@ -1,0 +1,78 @@
+"""discriminator: URSfO's D(s, s') as a service, for the reward node's style term.
+
+``/discriminator/score_transitions`` takes a batch of (s, s') colour frames and answers
+D for each (LSGAN scale: +1 looks like the expert, -1 like the agent). Weights come from a ursfo
+checkpoint; a path published on ``discriminator/weights`` (latched) replaces them
+without a restart.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from rclpy.node import Node
+from std_msgs.msg import String
+
+from pickcell import runtime
+from pickcell.conversions import image_array
+from pickcell.params import Param, ParameterError, declare_all
+from pickcell.qos import LATCHED
+from pickcell_core.learning.checkpoint import CheckpointMismatchError
+from pickcell_core.learning.device import DEVICES, resolve_device
+from pickcell_core.learning.ursfo import load_discriminator, score
+from pickcell_interfaces.srv import ScoreTransitions
+
+PARAMS = (
+    Param("checkpoint", "", "Path of the ursfo .safetensors checkpoint whose discriminator to serve"),
+    Param("device", "cpu", "Where the network runs (auto: CUDA when present)", choices=DEVICES),
+)
+
+
+class DiscriminatorNode(Node):
+    """Serves D for batches of observation pairs."""
+
+    def __init__(self) -> None:
+        super().__init__("discriminator")
+        p = declare_all(self, PARAMS)
+        self.device = resolve_device(p["device"])
+        self.disc = self.load(p["checkpoint"])
+        self.create_subscription(String, "discriminator/weights", self.on_weights, LATCHED)
+        self.srv = self.create_service(ScoreTransitions, "~/score_transitions", self.on_request)
+
+    def load(self, path: str):
+        """The discriminator of a checkpoint; ParameterError naming the problem."""
+        if not path:
+            raise ParameterError(f"node '{self.get_name()}' needs parameter 'checkpoint' (-p checkpoint:=PATH.safetensors)")
+        try:
+            return load_discriminator(Path(path), self.device)
+        except (FileNotFoundError, CheckpointMismatchError, ValueError) as err:
+            raise ParameterError(f"parameter 'checkpoint' of node '{self.get_name()}' ({path!r}): {err}") from err
+
+    def on_weights(self, msg: String) -> None:
+        try:
+            self.disc = self.load(msg.data)
+        except ParameterError as err:
+            self.get_logger().error(f"kept the current weights: {err}")
+            return
+        self.get_logger().info(f"loaded the discriminator from {msg.data}")
+
+    def on_request(self, request: ScoreTransitions.Request, response: ScoreTransitions.Response) -> ScoreTransitions.Response:
+        if len(request.states) != len(request.next_states):
+            self.get_logger().warning(f"refused: {len(request.states)} states but {len(request.next_states)} next states")
+            return response
+        size = self.disc.obs_size
+        try:
+            obs = [image_array(m, "rgb8", size) for m in request.states]
+            nxt = [image_array(m, "rgb8", size) for m in request.next_states]
+        except ValueError as err:
+            self.get_logger().warning(f"refused a batch: {err}")
+            return response
+        if obs:
+            response.scores = score(self.disc, np.stack(obs), np.stack(nxt)).astype(np.float32).tolist()
+        return response
+
+
+def main() -> None:
+    """ros2 run pickcell discriminator"""
+    runtime.run(DiscriminatorNode)

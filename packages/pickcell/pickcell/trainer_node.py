@@ -1,0 +1,313 @@
+"""trainer: learns a pick policy from the cells of the node graph (dql, ursfo) or from
+demonstration bags (bc).
+
+dql / ursfo: the trainer resets each cell (``/cell_<c>/reset_scene``, seeds first_seed,
+first_seed + 1, ... in the order episodes start), pairs every pick result with the colour
+frame it was chosen on (``frame_stamp``) and the next frame (s') into a transition, and
+feeds it to the run (replay, an update when due, checkpoints): the core's ``RLRun``, as
+in-process training. The cells' ``policy`` nodes act with the trainer's newest weights
+(``actor.safetensors`` in out_dir, announced on ``/cell_<c>/policy/weights`` every
+``sync_every`` steps) and its epsilon (set as their parameter); for ursfo the
+``discriminator`` node gets new weights too, each cell's reward node gets lambda2, and
+the trainer logs the reward service's (f, style, r_tot) of each transition. The learner
+itself recomputes r_tot with its current D for every minibatch. The trainer exits when
+``steps`` environment steps are done, after a last checkpoint.
+
+bc: trains on the bags in ``demos`` for ``steps`` updates, announcing each checkpoint on
+``policy/weights`` so that a running policy node picks it up.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Image
+from std_msgs.msg import Header, String
+from tqdm import tqdm
+
+from pickcell import runtime
+from pickcell.conversions import image_array, image_msg
+from pickcell.params import Param, ParameterError, declare_all
+from pickcell.qos import LATCHED, RESULTS
+from pickcell_core.learning import checkpoint
+from pickcell_core.learning.device import DEVICES, resolve_device, seed_everything
+from pickcell_core.learning.evaluate import EVAL_FIRST_SEED
+from pickcell_core.learning.schedules import LAMBDA2_SCHEDULES
+from pickcell_core.learning.train import RLRun, make_rl_learner
+from pickcell_core.sim import constants as C
+from pickcell_interfaces.msg import EpisodeEvent, PickResult
+from pickcell_interfaces.srv import ComputeReward, ResetScene
+
+ALGORITHMS = ("bc", "dql", "ursfo")
+FRAMES_KEPT = 200  # colour frames buffered per cell while the learner updates
+PARAMS = (
+    Param("algorithm", "dql", "What to learn", choices=ALGORITHMS),
+    Param("out_dir", "runs/trainer", "Checkpoints, metrics.jsonl, TensorBoard events; a run resumes from here"),
+    Param("steps", 200_000, "Environment steps (dql, ursfo) or updates (bc)", 1, 10**9),
+    Param("cells", 1, "Cells to learn from: /cell_0 ... /cell_<cells-1>", 1, 16),
+    Param("mode", "side", "Pick mode of the training episodes", choices=C.MODES),
+    Param("obs_size", 160, "Side of the observations, px (the camera's)", 16, 1024),
+    Param("first_seed", 0, "Seed of the first training episode", 0, EVAL_FIRST_SEED - 1),
+    Param("seed", 0, "Seeds sampling, exploration and the initial weights", 0, 2**31 - 1),
+    Param("width", 1.0, "Q-map network width multiplier (1.0 = the paper's ResNet43-8s; >= 0.15: narrower crashes oneDNN)", 0.15, 4.0),
+    Param("batch_size", 16, "Transitions (or demonstrations, bc: paper 1) per update", 1, 4096),
+    Param("lr", 1e-4, "Adam learning rate of the Q network", 1e-8, 1.0),
+    Param("gamma", 0.99, "Discount", 0.0, 1.0),
+    Param("tau", 0.02, "Soft update of the target network", 1e-6, 1.0),
+    Param("replay_size", 200_000, "Transitions kept in replay", 1, 10**8),
+    Param("seed_steps", 100, "Uniformly random picks before the first update", 0, 10**9),
+    Param("update_every", 2, "Environment steps per update", 1, 10**6),
+    Param("epsilon_start", 1.0, "Epsilon-greedy after the seed steps ...", 0.0, 1.0),
+    Param("epsilon_end", 0.05, "... falling linearly to this", 0.0, 1.0),
+    Param("epsilon_decay_steps", 20_000, "over this many environment steps", 0, 10**9),
+    Param("augment", False, "Random rigid rotation + shift of s, a, s' (or image and pixel, bc)"),
+    Param("expert_obs", "", "ursfo: folder of expert episode bags (only the colour frames are read)"),
+    Param("demos", "", "bc: folder of expert episode bags"),
+    Param("max_demos", 0, "bc: use only the first N episode bags (0: all)", 0, 10**6),
+    Param("lambda1", 1.0, "ursfo: weight of the task reward f", 0.0, 100.0),
+    Param("lambda2_schedule", "v1", "ursfo: v1 (0 -> 2) or v2 (2 -> 0)", choices=LAMBDA2_SCHEDULES),
+    Param("lambda2_horizon_steps", 180_000, "ursfo: steps over which lambda2 changes", 0, 10**9),
+    Param("d_lr", 4e-4, "ursfo: Adam learning rate of the discriminator", 1e-8, 1.0),
+    Param("gp_weight", 10.0, "ursfo: gradient penalty weight on expert pairs", 0.0, 1000.0),
+    Param("checkpoint_every", 10_000, "Steps between checkpoints", 1, 10**9),
+    Param("sync_every", 50, "Steps between weight announcements to the policy (and discriminator) nodes", 1, 10**9),
+    Param("device", "auto", "Where the learner runs (auto: CUDA when present)", choices=DEVICES),
+)
+
+
+class CellStream:
+    """One cell's side of the run: its frames, pending results, episode and seed."""
+
+    def __init__(self) -> None:
+        self.frames: dict[tuple[int, int], np.ndarray] = {}  # stamp -> rgb
+        self.pending: list[PickResult] = []
+        self.episode_id: int | None = None
+        self.seed = -1
+        self.started = False  # the replay has this episode's first frame
+        self.resetting = False
+        self.ended = False
+
+
+class TrainerNode(Node):
+    """Runs dql/ursfo over the cells of the graph, or bc over bags."""
+
+    def __init__(self) -> None:
+        super().__init__("trainer")
+        p = self.p = declare_all(self, PARAMS)
+        self.out_dir = Path(p["out_dir"])
+        seed_everything(p["seed"])
+        device = resolve_device(p["device"])
+        if p["algorithm"] == "bc":
+            self.weights_pub = self.create_publisher(String, "policy/weights", LATCHED)
+            self.create_timer(0.0, self.run_bc)
+            self.bc_device = device
+            return
+        try:
+            expert_obs = Path(p["expert_obs"]) if p["expert_obs"] else None
+            self.learner = make_rl_learner(p["algorithm"], p, p["obs_size"], device, expert_obs)
+        except (FileNotFoundError, ValueError) as err:
+            raise ParameterError(f"node '{self.get_name()}': {err}") from err
+        self.run = RLRun(self.learner, self.out_dir, p["checkpoint_every"], p["obs_size"], self.meta)
+        self.next_episode = self.run.episodes  # the seed index of the next episode to start
+        self.cells = [CellStream() for _ in range(p["cells"])]
+        frames_qos = QoSProfile(depth=FRAMES_KEPT, reliability=ReliabilityPolicy.BEST_EFFORT)
+        self.resets, self.rewards, self.policy_params, self.reward_params, self.weights_pubs = [], [], [], [], []
+        for c in range(p["cells"]):
+            ns = f"/cell_{c}"
+            self.create_subscription(Image, f"{ns}/camera/color/image_raw", lambda m, c=c: self.on_frame(c, m), frames_qos)
+            self.create_subscription(PickResult, f"{ns}/pick_result", lambda m, c=c: self.on_result(c, m), RESULTS)
+            self.create_subscription(EpisodeEvent, f"{ns}/episode", lambda m, c=c: self.on_episode(c, m), LATCHED)
+            self.resets.append(self.create_client(ResetScene, f"{ns}/reset_scene"))
+            self.rewards.append(self.create_client(ComputeReward, f"{ns}/compute_reward"))
+            self.policy_params.append(AsyncParameterClient(self, f"{ns}/policy"))
+            self.reward_params.append(AsyncParameterClient(self, f"{ns}/reward"))
+            self.weights_pubs.append(self.create_publisher(String, f"{ns}/policy/weights", LATCHED))
+        self.disc_weights_pub = self.create_publisher(String, "/discriminator/weights", LATCHED)
+        self.sent_epsilon = self.sent_lambda2 = None
+        self.dropped = 0
+        self.exit_code: int | None = None  # set by a callback that must stop the run
+        self.bar = tqdm(total=p["steps"], initial=self.learner.step, unit="step", desc=p["algorithm"])
+        self.publish_weights()
+        self.create_timer(0.05, self.drive)
+
+    def meta(self) -> dict:
+        """What the checkpoints carry besides the learner's state."""
+        p = self.p
+        return {
+            "obs_size": p["obs_size"],
+            "mode": p["mode"],
+            "seeds_used": list(range(p["first_seed"], p["first_seed"] + self.next_episode)),
+        }
+
+    # --- weights and schedules for the other nodes
+    def publish_weights(self) -> None:
+        """Write actor.safetensors (Q network, and D for ursfo) and announce it."""
+        path = checkpoint.save(self.out_dir / "actor", *self._actor_state())
+        for pub in self.weights_pubs:
+            pub.publish(String(data=str(path.resolve())))
+        if self.p["algorithm"] == "ursfo":
+            self.disc_weights_pub.publish(String(data=str(path.resolve())))
+
+    def _actor_state(self):
+        tensors, meta = self.learner.actor_state()
+        return tensors, meta | {"obs_size": self.p["obs_size"]}
+
+    def send_schedules(self) -> None:
+        """Epsilon to the policy nodes, lambda2 to the reward nodes, when they change."""
+        eps = round(self.learner.epsilon(), 3)
+        if eps != self.sent_epsilon and all(c.services_are_ready() for c in self.policy_params):
+            for client in self.policy_params:
+                client.set_parameters([Parameter("epsilon", value=float(eps))])
+            self.sent_epsilon = eps
+        if self.p["algorithm"] == "ursfo":
+            lam = round(self.learner.lambda2(), 3)
+            if lam != self.sent_lambda2 and all(c.services_are_ready() for c in self.reward_params):
+                for client in self.reward_params:
+                    client.set_parameters([Parameter("lambda2", value=float(lam))])
+                self.sent_lambda2 = lam
+
+    # --- episodes
+    def drive(self) -> None:
+        """Start an episode on every idle cell while steps remain; finish when done."""
+        if self.exit_code is not None:
+            raise SystemExit(self.exit_code)
+        if self.learner.step >= self.p["steps"]:
+            self.finish()
+            return
+        self.send_schedules()
+        for c, cell in enumerate(self.cells):
+            idle = cell.episode_id is None or cell.ended
+            if idle and not cell.resetting and self.resets[c].service_is_ready() and self.policy_listens(c):
+                self.start_episode(c)
+
+    def policy_listens(self, c: int) -> bool:
+        topic = f"/cell_{c}/camera/color/image_raw"
+        return any(i.node_name == "policy" for i in self.get_subscriptions_info_by_topic(topic))
+
+    def start_episode(self, c: int) -> None:
+        cell = self.cells[c]
+        cell.resetting, cell.seed = True, self.p["first_seed"] + self.next_episode
+        self.next_episode += 1
+        future = self.resets[c].call_async(ResetScene.Request(seed=cell.seed, mode=self.p["mode"]))
+        future.add_done_callback(lambda f, c=c: self.on_reset(c, f))
+
+    def on_reset(self, c: int, future) -> None:
+        cell, answer = self.cells[c], future.result()
+        if not answer.success:
+            self.get_logger().error(f"/cell_{c} refused the reset: {answer.message}")
+            self.exit_code = 1
+            return
+        cell.episode_id, cell.started, cell.ended, cell.resetting = answer.episode, False, False, False
+        cell.pending = [r for r in cell.pending if r.episode == answer.episode]
+        self.process(c)
+
+    def on_episode(self, c: int, msg: EpisodeEvent) -> None:
+        cell = self.cells[c]
+        if msg.event == EpisodeEvent.ENDED and msg.episode == cell.episode_id and not cell.ended:
+            cell.ended = True
+            self.run.end_episode(msg.picked, cell.seed, c)
+            self.bar.set_postfix(picked=msg.picked, eps=f"{self.learner.epsilon():.2f}")
+
+    # --- transitions
+    def on_frame(self, c: int, msg: Image) -> None:
+        try:
+            frame = image_array(msg, "rgb8", self.p["obs_size"])
+        except ValueError as err:
+            self.get_logger().warning(f"dropped a /cell_{c} frame: {err}")
+            return
+        frames = self.cells[c].frames
+        frames[(msg.header.stamp.sec, msg.header.stamp.nanosec)] = frame.copy()
+        for old in sorted(frames)[:-FRAMES_KEPT]:
+            del frames[old]
+        self.process(c)
+
+    def on_result(self, c: int, msg: PickResult) -> None:
+        if msg.outcome != PickResult.REJECTED:
+            self.cells[c].pending.append(msg)
+            self.process(c)
+
+    def process(self, c: int) -> None:
+        """Turn the cell's pending results into transitions once their s' has arrived."""
+        cell = self.cells[c]
+        while cell.pending and cell.episode_id is not None and self.learner.step < self.p["steps"]:
+            result = cell.pending[0]
+            if result.episode != cell.episode_id:
+                cell.pending.pop(0)
+                continue
+            s_key = (result.frame_stamp.sec, result.frame_stamp.nanosec)
+            later = [k for k in cell.frames if k > s_key]
+            if not later:
+                return  # s' is not in yet
+            cell.pending.pop(0)
+            if s_key not in cell.frames:
+                self.dropped += 1
+                self.get_logger().warning(f"/cell_{c}: the frame of step {result.step} was lost; {self.dropped} transitions dropped")
+                continue
+            s, s_next = cell.frames[s_key], cell.frames[min(later)]
+            if not cell.started:
+                self.run.start_episode(s, c)
+                cell.started = True
+            self.run.step((result.row, result.col), result.task_reward, s_next, result.done, c)
+            self.bar.update()
+            cell.started = not result.done and cell.started
+            self.log_reward(c, s, result, s_next)
+            if self.learner.step % self.p["sync_every"] == 0:
+                self.publish_weights()
+
+    def log_reward(self, c: int, s: np.ndarray, result: PickResult, s_next: np.ndarray) -> None:
+        """Ask the cell's reward service for (f, style, r_tot) of a transition; log it."""
+        if not self.rewards[c].service_is_ready():
+            return
+        request = ComputeReward.Request(state=image_msg(s, "rgb8", Header()), result=result)
+        request.next_state = image_msg(s_next, "rgb8", Header())
+        request.action.row, request.action.col = result.row, result.col
+        step = self.learner.step
+        future = self.rewards[c].call_async(request)
+        future.add_done_callback(lambda f: self.run.log.log(step, "reward", self._reward_row(f.result())))
+
+    @staticmethod
+    def _reward_row(answer: ComputeReward.Response) -> dict:
+        return {"task": answer.task_reward, "style": answer.style_reward, "total": answer.total_reward}
+
+    def finish(self) -> None:
+        """Last checkpoint and weights; then stop the node."""
+        path = self.run.close()
+        self.publish_weights()
+        self.bar.close()
+        self.get_logger().info(f"trained {self.p['algorithm']} for {self.learner.step} steps: {path}")
+        raise SystemExit(0)
+
+    # --- bc
+    def run_bc(self) -> None:
+        """BC from the bags in ``demos`` (the core's loop), announcing each checkpoint."""
+        from pickcell_core.data.demos import demonstrations, episode_seeds
+        from pickcell_core.learning.bc import BC, BCConfig
+        from pickcell_core.learning.train import train_bc
+
+        p = self.p
+        try:
+            if not p["demos"]:
+                raise ValueError("bc needs parameter 'demos': a folder of expert episode bags")
+            first = p["max_demos"] or None
+            data, seeds = demonstrations(Path(p["demos"]), first), episode_seeds(Path(p["demos"]), first)
+        except (FileNotFoundError, ValueError) as err:
+            self.get_logger().error(str(err))
+            raise SystemExit(2) from err
+        cfg = BCConfig(lr=p["lr"], batch_size=p["batch_size"], width=p["width"], augment=p["augment"], seed=p["seed"])
+
+        def announce(path: Path) -> None:
+            self.weights_pub.publish(String(data=str(path.resolve())))
+
+        path = train_bc(BC(cfg, self.bc_device), data, p["steps"], self.out_dir, p["checkpoint_every"], seeds, on_checkpoint=announce)
+        self.get_logger().info(f"trained bc on {len(data)} picks for {p['steps']} updates: {path}")
+        raise SystemExit(0)
+
+
+def main() -> None:
+    """ros2 run pickcell trainer"""
+    runtime.run(TrainerNode)

@@ -1,0 +1,34 @@
+# Parameters of the trainer node; defaults are the paper's (Table 3). `pickcell train` sets them per run.
+/**/trainer:
+  ros__parameters:
+    algorithm: dql                          # What to learn
+    out_dir: runs/trainer                   # Checkpoints, metrics.jsonl, TensorBoard events; a run resumes from here
+    steps: 200000                           # Environment steps (dql, ursfo) or updates (bc)
+    cells: 1                                # Cells to learn from: /cell_0 ... /cell_<cells-1>
+    mode: side                              # Pick mode of the training episodes
+    obs_size: 160                           # Side of the observations, px (the camera's)
+    first_seed: 0                           # Seed of the first training episode
+    seed: 0                                 # Seeds sampling, exploration and the initial weights
+    width: 1.0                              # Q-map network width multiplier (1.0 = the paper's ResNet43-8s)
+    batch_size: 16                          # Transitions (or demonstrations, bc: paper 1) per update
+    lr: 0.0001                              # Adam learning rate of the Q network
+    gamma: 0.99                             # Discount
+    tau: 0.02                               # Soft update of the target network
+    replay_size: 200000                     # Transitions kept in replay
+    seed_steps: 100                         # Uniformly random picks before the first update
+    update_every: 2                         # Environment steps per update
+    epsilon_start: 1.0                      # Epsilon-greedy after the seed steps ...
+    epsilon_end: 0.05                       # ... falling linearly to this
+    epsilon_decay_steps: 20000              # over this many environment steps
+    augment: false                          # Random rigid rotation + shift of s, a, s' (or image and pixel, bc)
+    expert_obs: ""                          # ursfo: folder of expert episode bags (only the colour frames are read)
+    demos: ""                               # bc: folder of expert episode bags
+    max_demos: 0                            # bc: use only the first N episode bags (0: all)
+    lambda1: 1.0                            # ursfo: weight of the task reward f
+    lambda2_schedule: v1                    # ursfo: v1 (0 -> 2) or v2 (2 -> 0)
+    lambda2_horizon_steps: 180000           # ursfo: steps over which lambda2 changes
+    d_lr: 0.0004                            # ursfo: Adam learning rate of the discriminator
+    gp_weight: 10.0                         # ursfo: gradient penalty weight on expert pairs
+    checkpoint_every: 10000                 # Steps between checkpoints
+    sync_every: 50                          # Steps between weight announcements to the policy (and discriminator) nodes
+    device: auto                            # Where the learner runs (auto: CUDA when present)
