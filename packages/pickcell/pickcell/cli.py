@@ -94,8 +94,8 @@ def up(
     if (policy is Actor.learned) != (checkpoint is not None):
         typer.echo("error: --checkpoint goes with --policy learned, and --policy learned needs it", err=True)
         raise typer.Exit(2)
-    actor_args = [] if checkpoint is None else ["-p", f"checkpoint:={checkpoint.resolve()}"]
-    graph = bringup.Graph(actor=policy.node, actor_args=actor_args, record_dir=record, **_graph_args(cells, domain_id, log_dir))
+    node_args = {} if checkpoint is None else {"policy": ["-p", f"checkpoint:={checkpoint.resolve()}"]}
+    graph = bringup.Graph(actor=policy.node, node_args=node_args, record_dir=record, **_graph_args(cells, domain_id, log_dir))
 
     def report(s: dict) -> None:
         if as_json:
