@@ -119,6 +119,7 @@ def record_expert(
     out: Annotated[Path, typer.Option(help="Folder for the episode bags (rosbag2, MCAP).")] = Path("bags/expert"),
     seed: Annotated[int, typer.Option(min=0, help="Seed of the first episode.")] = 0,
     mode: Annotated[Mode, typer.Option(help="Pick mode.")] = Mode.side,
+    obs_size: Annotated[int, typer.Option(min=16, max=1024, help="Observation side, px (a multiple of 8 to train on).")] = 160,
     log_dir: Annotated[Path, typer.Option(help="Where each node's output goes.")] = Path("runs/record-expert"),
 ) -> None:
     """Record expert episodes (observations, pick points, results) as bags, with a progress bar."""
@@ -126,11 +127,19 @@ def record_expert(
 
     from pickcell import bringup
 
-    graph = bringup.Graph(actor="expert", record_dir=out, record_topics=list(bringup.RECORDED_TOPICS), **_graph_args(1, None, log_dir))
+    size = ["-p", f"obs_size:={obs_size}"]
+    graph = bringup.Graph(
+        actor="expert",
+        record_dir=out,
+        record_topics=list(bringup.RECORDED_TOPICS),
+        node_args={"camera": size, "executor": size, "expert": size},
+        **_graph_args(1, None, log_dir),
+    )
     picked = []
     with tqdm(total=episodes * 42, unit="pick", desc="recording expert") as bar:
         try:
-            bringup.run(graph, episodes, seed, mode.value, 160, lambda s: picked.append(s["picked"]), on_result=lambda c, r: bar.update())
+            on_summary = lambda s: picked.append(s["picked"])  # noqa: E731
+            bringup.run(graph, episodes, seed, mode.value, obs_size, on_summary, on_result=lambda c, r: bar.update())
         except bringup.GraphError as err:
             typer.echo(f"error: {err}", err=True)
             raise typer.Exit(1) from err
