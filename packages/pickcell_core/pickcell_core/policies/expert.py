@@ -14,7 +14,11 @@ from pickcell_core.sim.camera import Frame
 from pickcell_core.sim.primitives import pick_type_for
 
 MIN_VISIBLE_PX = 4
-WORKSPACE_MARGIN_M = 0.03
+# A face centre outside the workspace is moved this far inside. The bottom row's face
+# centres (z 0.125 m) lie below the 0.14 m floor, so only the face's band 0.14-0.25 m can be
+# picked; aiming at its middle (0.195 m) leaves a learner +-2 px of error there (3 cm inside
+# left 1 px, and BC from one demo missed the bottom row: 88.6 % instead of 100 %).
+WORKSPACE_MARGIN_M = (C.PARCEL_EDGE_M - C.WORKSPACE_MIN_M[2]) / 2.0  # 0.055 m
 
 
 def face_centre_m(centre_m: np.ndarray, rot: np.ndarray, outward: np.ndarray) -> np.ndarray:
