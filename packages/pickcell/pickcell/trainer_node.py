@@ -19,6 +19,7 @@ bc: trains on the bags in ``demos`` for ``steps`` updates, announcing each check
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import numpy as np
@@ -45,6 +46,7 @@ from pickcell_interfaces.srv import ComputeReward, ResetScene
 
 ALGORITHMS = ("bc", "dql", "ursfo")
 FRAMES_KEPT = 200  # colour frames buffered per cell while the learner updates
+LAST_FRAME_WAIT_S = 5.0  # an ended episode's last frame (s' of its last step) is waited for this long
 PARAMS = (
     Param("algorithm", "dql", "What to learn", choices=ALGORITHMS),
     Param("out_dir", "runs/trainer", "Checkpoints, metrics.jsonl, TensorBoard events; a run resumes from here"),
@@ -89,8 +91,16 @@ class CellStream:
         self.episode_id: int | None = None
         self.seed = -1
         self.started = False  # the replay has this episode's first frame
+        self.picked = 0  # successes of this episode so far
         self.resetting = False
         self.ended = False
+        self.ended_s = 0.0  # when the episode's end was seen (monotonic)
+
+    def idle(self) -> bool:
+        """No episode, or it ended and its last transition is in (or its frame was lost)."""
+        if self.episode_id is None:
+            return True
+        return self.ended and (not self.pending or time.monotonic() - self.ended_s > LAST_FRAME_WAIT_S)
 
 
 class TrainerNode(Node):
@@ -181,8 +191,7 @@ class TrainerNode(Node):
             return
         self.send_schedules()
         for c, cell in enumerate(self.cells):
-            idle = cell.episode_id is None or cell.ended
-            if idle and not cell.resetting and self.resets[c].service_is_ready() and self.policy_listens(c):
+            if cell.idle() and not cell.resetting and self.resets[c].service_is_ready() and self.policy_listens(c):
                 self.start_episode(c)
 
     def policy_listens(self, c: int) -> bool:
@@ -202,16 +211,14 @@ class TrainerNode(Node):
             self.get_logger().error(f"/cell_{c} refused the reset: {answer.message}")
             self.exit_code = 1
             return
-        cell.episode_id, cell.started, cell.ended, cell.resetting = answer.episode, False, False, False
+        cell.episode_id, cell.started, cell.ended, cell.resetting, cell.picked = answer.episode, False, False, False, 0
         cell.pending = [r for r in cell.pending if r.episode == answer.episode]
         self.process(c)
 
     def on_episode(self, c: int, msg: EpisodeEvent) -> None:
         cell = self.cells[c]
         if msg.event == EpisodeEvent.ENDED and msg.episode == cell.episode_id and not cell.ended:
-            cell.ended = True
-            self.run.end_episode(msg.picked, cell.seed, c)
-            self.bar.set_postfix(picked=msg.picked, eps=f"{self.learner.epsilon():.2f}")
+            cell.ended, cell.ended_s = True, time.monotonic()
 
     # --- transitions
     def on_frame(self, c: int, msg: Image) -> None:
@@ -254,7 +261,11 @@ class TrainerNode(Node):
                 cell.started = True
             self.run.step((result.row, result.col), result.task_reward, s_next, result.done, c)
             self.bar.update()
-            cell.started = not result.done and cell.started
+            cell.picked += result.outcome == PickResult.SUCCESS
+            if result.done:
+                cell.started = False
+                self.run.end_episode(cell.picked, cell.seed, c)
+                self.bar.set_postfix(picked=cell.picked, eps=f"{self.learner.epsilon():.2f}")
             self.log_reward(c, s, result, s_next)
             if self.learner.step % self.p["sync_every"] == 0:
                 self.publish_weights()
