@@ -1,0 +1,61 @@
+"""`pickcell train` and `pickcell eval` refuse bad input with a clear message (exit 2)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import torch
+
+from pickcell_core.learning import checkpoint
+from pickcell_core.learning.bc import BC, BCConfig
+from pickcell_core.learning.evaluate import EVAL_FIRST_SEED
+
+PICKCELL = Path(sys.executable).with_name("pickcell")
+
+
+def run(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([str(PICKCELL), *args], capture_output=True, text=True, timeout=300)
+
+
+def _bc_checkpoint(tmp_path: Path, seeds_used: list[int]) -> Path:
+    tensors, meta = BC(BCConfig(width=0.25), torch.device("cpu")).state()
+    return checkpoint.save(tmp_path / "step_00000000", tensors, meta | {"obs_size": 160, "seeds_used": seeds_used})
+
+
+def test_ursfo_without_expert_observations_is_refused(tmp_path):
+    proc = run("train", "ursfo", "--in-process", "--steps", "1", "--out", str(tmp_path))
+    assert proc.returncode == 2 and "needs expert observations" in proc.stderr
+
+
+def test_dql_with_expert_observations_is_refused(tmp_path):
+    proc = run("train", "dql", "--in-process", "--steps", "1", "--expert-obs", str(tmp_path), "--out", str(tmp_path / "o"))
+    assert proc.returncode == 2 and "expert observations are for ursfo" in proc.stderr
+
+
+def test_bc_from_a_folder_without_bags_is_refused(tmp_path):
+    proc = run("train", "bc", "--in-process", "--demos", str(tmp_path), "--steps", "1", "--out", str(tmp_path / "o"))
+    assert proc.returncode == 2 and "no rosbag2 directory" in proc.stderr
+
+
+def test_eval_refuses_seeds_the_checkpoint_was_trained_on(tmp_path):
+    path = _bc_checkpoint(tmp_path, [0, EVAL_FIRST_SEED + 3])
+    proc = run("eval", "--checkpoint", str(path), "--scenes", "5")
+    assert proc.returncode == 2 and f"[{EVAL_FIRST_SEED + 3}] were used" in proc.stderr
+
+
+def test_eval_refuses_a_checkpoint_of_another_algorithm_or_a_missing_one(tmp_path):
+    path = _bc_checkpoint(tmp_path, [])
+    meta = json.loads(path.with_suffix(".json").read_text())
+    path.with_suffix(".json").write_text(json.dumps(meta | {"algorithm": "ppo"}))
+    proc = run("eval", "--checkpoint", str(path), "--scenes", "1")
+    assert proc.returncode == 2 and "ppo" in proc.stderr
+    proc = run("eval", "--checkpoint", str(tmp_path / "nope.safetensors"), "--scenes", "1")
+    assert proc.returncode == 2 and "does not exist" in proc.stderr
+
+
+def test_train_refuses_a_width_that_crashes_onednn(tmp_path):
+    proc = run("train", "dql", "--in-process", "--steps", "1", "--width", "0.125", "--out", str(tmp_path))
+    assert proc.returncode == 2 and "greater than or equal to 0.15" in proc.stderr
