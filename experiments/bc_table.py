@@ -6,7 +6,7 @@ every step count asked for (the 100-step row is the 1000-step run's checkpoint a
 nothing depends on the total), each evaluated on --scenes unseen scenes (seeds from
 1 000 000). Expert demonstrations come from --demos-<mode> (recorded with
 `pickcell record-expert` through the node graph when missing). Writes
-experiments/results/bc_table.{json,md}; finished cells are kept, so the command resumes.
+experiments/results/bc_table.{json,md,png}; finished cells are kept, so the command resumes.
 The 10^4 / 10^5 rows are the same command with --steps 100 1000 10000 100000 (GPU).
 
     .venv/bin/python experiments/bc_table.py [--demos 1 10 50] [--steps 100 1000] [--modes side side_top]
@@ -67,6 +67,38 @@ def markdown(rows: list[dict], steps: list[int], demos: list[int]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def plot(rows: list[dict], path: Path) -> None:
+    """Grouped bars: ours next to the paper's, per (mode, steps) and number of demos."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib import pyplot as plt
+
+    groups = sorted({(r["mode"], r["steps"]) for r in rows}, key=lambda g: (["side", "side_top"].index(g[0]), g[1]))
+    demos = sorted({r["demos"] for r in rows})
+    fig, axes = plt.subplots(1, len(groups), figsize=(3.2 * len(groups), 3.4), sharey=True, squeeze=False)
+    for ax, (mode, steps) in zip(axes[0], groups, strict=True):
+        ours = [next((r["percent_picked"] for r in rows if (r["mode"], r["steps"], r["demos"]) == (mode, steps, d)), 0.0) for d in demos]
+        paper = [PAPER.get((mode, steps), {}).get(d, 0.0) for d in demos]
+        x = range(len(demos))
+        ax.bar([i - 0.2 for i in x], ours, 0.4, label="pickcell")
+        ax.bar([i + 0.2 for i in x], paper, 0.4, label="paper")
+        ax.set_xticks(list(x), [f"{d} demo{'s' * (d > 1)}" for d in demos])
+        ax.set_title(f"{mode}, {steps} steps")
+        ax.set_ylim(0, 105)
+    axes[0][0].set_ylabel("% of 420 parcels (10 unseen scenes)")
+    axes[0][0].legend(loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
+def write(rows: list[dict], demos: list[int]) -> None:
+    """bc_table.json, .md and .png from the rows measured so far."""
+    (RESULTS / "bc_table.json").write_text(json.dumps({"torch": torch.__version__, "rows": rows}, indent=1))
+    (RESULTS / "bc_table.md").write_text(markdown(rows, sorted({r["steps"] for r in rows}), demos))
+    plot(rows, RESULTS / "bc_table.png")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--demos", type=int, nargs="+", default=[1, 10, 50])
@@ -109,8 +141,8 @@ def main() -> None:
                     | {"per_scene": [s["picked"] for s in result["per_scene"]]}
                 )
                 print(json.dumps(rows[-1]), flush=True)
-                out_json.write_text(json.dumps({"torch": torch.__version__, "rows": rows}, indent=1))
-                (RESULTS / "bc_table.md").write_text(markdown(rows, sorted({r["steps"] for r in rows}), args.demos))
+                write(rows, args.demos)
+    write(rows, args.demos)
 
 
 if __name__ == "__main__":
