@@ -49,12 +49,12 @@ def _run(args: list[str], domain_offset: int) -> subprocess.CompletedProcess:
 
 @pytest.fixture(scope="module")
 def bc_checkpoint(tmp_path_factory):
-    """A small BC policy (width 0.25, 60 updates of 8) trained on one recorded expert episode."""
+    """A small BC policy (width 0.25, 100 updates of 8) trained on one recorded expert episode."""
     tmp = tmp_path_factory.mktemp("bc")
     _run(["record-expert", "--episodes", "1", "--seed", "5", "--out", str(tmp / "bags"), "--log-dir", str(tmp / "logs")], 3)
-    train = ["train", "bc", "--demos", str(tmp / "bags"), "--steps", "60", "--batch", "8", "--lr", "1e-3", "--width", "0.25"]
-    _run([*train, "--out", str(tmp / "run"), "--checkpoint-every", "30", "--in-process"], 3)
-    return tmp / "run" / "step_00000060.safetensors", tmp / "run" / "step_00000030.safetensors", tmp / "bags"
+    train = ["train", "bc", "--demos", str(tmp / "bags"), "--steps", "100", "--batch", "8", "--lr", "1e-3", "--width", "0.25"]
+    _run([*train, "--out", str(tmp / "run"), "--checkpoint-every", "50", "--in-process"], 3)
+    return tmp / "run" / "step_00000100.safetensors", tmp / "run" / "step_00000050.safetensors", tmp / "bags"
 
 
 def test_bc_policy_node_through_the_graph_beats_random_on_an_unseen_scene(bc_checkpoint, tmp_path):
@@ -93,7 +93,7 @@ def test_policy_node_publishes_its_q_map_and_takes_new_weights_without_a_restart
         assert np.frombuffer(bytes(q_map.data), np.uint8).std() > 0  # a map, not a blank image
         log = g.find(0, "policy").log_path
         weights.publish(String(data=str(bc_checkpoint[0])))
-        spin_until(probe, lambda: "loaded weights of step 60" in log.read_text(), graph=g)
+        spin_until(probe, lambda: "loaded weights of step 100" in log.read_text(), graph=g)
         weights.publish(String(data=str(tmp_path / "missing.safetensors")))
         spin_until(probe, lambda: "kept the current weights" in log.read_text(), graph=g)
         g.check()  # a bad path is logged; the node keeps running
