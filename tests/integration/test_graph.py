@@ -79,6 +79,9 @@ def test_expert_episode_through_the_graph_matches_in_process_and_is_recorded(gra
     ended: list[EpisodeEvent] = []
     probe.create_subscription(PickResult, f"{NS}/pick_result", results.append, 100)
     probe.create_subscription(EpisodeEvent, f"{NS}/episode", ended.append, LATCHED)
+    for topic in bringup.RECORDED_TOPICS:  # as `pickcell up` does: the recorder listens before the reset
+        name = f"{NS}/{topic}"
+        spin_until(probe, lambda n=name: "recorder" in {i.node_name for i in probe.get_subscriptions_info_by_topic(n)}, 60, g)
     episode = reset(probe, seed=3)
     spin_until(
         probe,
