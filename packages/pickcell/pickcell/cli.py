@@ -90,6 +90,7 @@ def up(
 ) -> None:
     """Start every node of the cell(s) as its own process, run episodes, stop cleanly."""
     from pickcell import bringup
+    from pickcell.cli_support import graph_errors
 
     if (policy is Actor.learned) != (checkpoint is not None):
         typer.echo("error: --checkpoint goes with --policy learned, and --policy learned needs it", err=True)
@@ -103,14 +104,8 @@ def up(
         else:
             typer.echo(f"cell {s['cell']} seed {s['seed']}: picked {s['picked']} of 42 in {s['attempts']} attempts, {s['wall_s']:.2f} s")
 
-    try:
+    with graph_errors():
         bringup.run(graph, episodes, seed, mode.value, 160, report)
-    except bringup.GraphError as err:
-        typer.echo(f"error: {err}", err=True)
-        raise typer.Exit(1) from err
-    except KeyboardInterrupt:
-        typer.echo("interrupted: the graph was shut down", err=True)
-        raise typer.Exit(130) from None
 
 
 @app.command("record-expert")
@@ -126,6 +121,7 @@ def record_expert(
     from tqdm import tqdm
 
     from pickcell import bringup
+    from pickcell.cli_support import graph_errors
 
     size = ["-p", f"obs_size:={obs_size}"]
     graph = bringup.Graph(
@@ -136,13 +132,9 @@ def record_expert(
         **_graph_args(1, None, log_dir),
     )
     picked = []
-    with tqdm(total=episodes * 42, unit="pick", desc="recording expert") as bar:
-        try:
-            on_summary = lambda s: picked.append(s["picked"])  # noqa: E731
-            bringup.run(graph, episodes, seed, mode.value, obs_size, on_summary, on_result=lambda c, r: bar.update())
-        except bringup.GraphError as err:
-            typer.echo(f"error: {err}", err=True)
-            raise typer.Exit(1) from err
+    with tqdm(total=episodes * 42, unit="pick", desc="recording expert") as bar, graph_errors():
+        on_summary = lambda s: picked.append(s["picked"])  # noqa: E731
+        bringup.run(graph, episodes, seed, mode.value, obs_size, on_summary, on_result=lambda c, r: bar.update())
     typer.echo(f"recorded {episodes} episodes ({sum(picked)} parcels picked) under {out / 'cell_0'}")
 
 

@@ -8,17 +8,14 @@ without a restart.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 from rclpy.node import Node
 from std_msgs.msg import String
 
 from pickcell import runtime
 from pickcell.conversions import image_array
-from pickcell.params import Param, ParameterError, declare_all
+from pickcell.params import Param, ParameterError, declare_all, load_checkpoint_param
 from pickcell.qos import LATCHED
-from pickcell_core.learning.checkpoint import CheckpointMismatchError
 from pickcell_core.learning.device import DEVICES, resolve_device
 from pickcell_core.learning.ursfo import load_discriminator, score
 from pickcell_interfaces.srv import ScoreTransitions
@@ -42,12 +39,7 @@ class DiscriminatorNode(Node):
 
     def load(self, path: str):
         """The discriminator of a checkpoint; ParameterError naming the problem."""
-        if not path:
-            raise ParameterError(f"node '{self.get_name()}' needs parameter 'checkpoint' (-p checkpoint:=PATH.safetensors)")
-        try:
-            return load_discriminator(Path(path), self.device)
-        except (FileNotFoundError, CheckpointMismatchError, ValueError) as err:
-            raise ParameterError(f"parameter 'checkpoint' of node '{self.get_name()}' ({path!r}): {err}") from err
+        return load_checkpoint_param(self, path, lambda p: load_discriminator(p, self.device))
 
     def on_weights(self, msg: String) -> None:
         try:

@@ -39,6 +39,7 @@ def _through_graph(algorithm: str, params: dict, out: Path, cells: int, obs_size
     import os
 
     from pickcell import bringup
+    from pickcell.cli_support import graph_errors
     from pickcell_core.learning import checkpoint
 
     def value(v) -> str:
@@ -51,14 +52,8 @@ def _through_graph(algorithm: str, params: dict, out: Path, cells: int, obs_size
     graph.node_args = {"camera": size, "executor": size, "policy": list(size)}
     if algorithm == "ursfo":
         graph.node_args["reward"] = ["-p", "use_discriminator:=true"]
-    try:
+    with graph_errors("interrupted: the graph was shut down (the run resumes from its newest checkpoint)"):
         code = bringup.train(graph, args, out, discriminator=algorithm == "ursfo")
-    except bringup.GraphError as err:
-        typer.echo(f"error: {err}", err=True)
-        raise typer.Exit(1) from err
-    except KeyboardInterrupt:
-        typer.echo("interrupted: the graph was shut down (the run resumes from its newest checkpoint)", err=True)
-        raise typer.Exit(130) from None
     if code != 0:
         typer.echo(f"error: the trainer exited with code {code} (its log: {log_dir / 'trainer.log'})", err=True)
         raise typer.Exit(code)

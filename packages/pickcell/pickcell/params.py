@@ -7,13 +7,17 @@ message that names it (``ParameterError``), as a misconfigured node on a cell sh
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
+from typing import TypeVar
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 
 BUILTIN = {"use_sim_time"}
+T = TypeVar("T")
 
 
 class ParameterError(ValueError):
@@ -63,3 +67,13 @@ def declare_all(node: Node, params: tuple[Param, ...]) -> dict[str, object]:
                 f"parameter '{p.name}' of node '{node.get_name()}' is {values[p.name]!r}; it must be one of {list(p.choices)}"
             )
     return values
+
+
+def load_checkpoint_param(node: Node, path: str, load: Callable[[Path], T]) -> T:
+    """``load(path)`` for a node's ``checkpoint`` parameter; ParameterError naming the problem."""
+    if not path:
+        raise ParameterError(f"node '{node.get_name()}' needs parameter 'checkpoint' (-p checkpoint:=PATH.safetensors)")
+    try:
+        return load(Path(path))
+    except (FileNotFoundError, IsADirectoryError, ValueError) as err:  # CheckpointMismatchError is a ValueError
+        raise ParameterError(f"parameter 'checkpoint' of node '{node.get_name()}' ({path!r}): {err}") from err

@@ -9,8 +9,6 @@ on ``policy/weights`` (latched) replaces the weights without a restart.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import cv2
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
@@ -21,9 +19,8 @@ from std_msgs.msg import Header, String
 from pickcell import runtime
 from pickcell.actor import OBS_SIZE, ActorNode
 from pickcell.conversions import image_msg
-from pickcell.params import Param, ParameterError
+from pickcell.params import Param, ParameterError, load_checkpoint_param
 from pickcell.qos import LATCHED
-from pickcell_core.learning.checkpoint import CheckpointMismatchError
 from pickcell_core.learning.device import DEVICES, resolve_device
 from pickcell_core.learning.policy import QMapPolicy, greedy_pixel, random_pixel
 
@@ -59,12 +56,7 @@ class PolicyNode(ActorNode):
 
     def load(self, path: str) -> QMapPolicy:
         """The policy of a checkpoint; ParameterError naming the problem."""
-        if not path:
-            raise ParameterError(f"node '{self.get_name()}' needs parameter 'checkpoint' (-p checkpoint:=PATH.safetensors)")
-        try:
-            policy = QMapPolicy.from_checkpoint(Path(path), self.device)
-        except (FileNotFoundError, IsADirectoryError, CheckpointMismatchError, ValueError) as err:
-            raise ParameterError(f"parameter 'checkpoint' of node '{self.get_name()}' ({path!r}): {err}") from err
+        policy = load_checkpoint_param(self, path, lambda p: QMapPolicy.from_checkpoint(p, self.device))
         if int(policy.meta.get("obs_size", self.obs_size)) != self.obs_size:
             raise ParameterError(f"checkpoint {path} was trained on {policy.meta['obs_size']} px frames, obs_size is {self.obs_size}")
         return policy
