@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import statistics
 import subprocess
 import sys
 from pathlib import Path
@@ -56,6 +57,21 @@ def plot(curves: dict[str, list[tuple[int, int]]], path: Path, title: str) -> No
     fig.savefig(path, dpi=120)
 
 
+def report(results: dict) -> None:
+    """Write the table (mean ± standard error over the evaluations in the run's second half, best, last) and the plot."""
+    rows = ["| variant | last evaluation at step | mean over the evaluations after step {half} | best | last |", "|---|---|---|---|---|"]
+    half = results["config"]["steps"] // 2
+    for name, points in results["curves"].items():
+        late = [p for s, p in points if s > half]
+        if points:
+            mean = f"{statistics.mean(late):.1f} ± {statistics.stdev(late) / len(late) ** 0.5:.1f}" if len(late) > 1 else "—"
+            rows.append(f"| {name} | {points[-1][0]} | {mean} | {max(p for _, p in points)} | {points[-1][1]} |")
+    rows[0] = rows[0].format(half=half)
+    (RESULTS / "rl_curves.md").write_text("\n".join(rows) + "\n")
+    c = results["config"]
+    plot(results["curves"], RESULTS / "rl_curves.png", f"{c['mode']}, {c['obs_size']} px, width {c['width']}, {c['steps']} steps")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
@@ -71,11 +87,15 @@ def main() -> None:
     parser.add_argument("--device", default="auto")
     parser.add_argument("--runs", type=Path, default=ROOT / "runs" / "rl_curves")
     parser.add_argument("--expert-obs", type=Path, default=None, help="default: bags/expert_<obs-size>px (10 episodes)")
+    parser.add_argument("--report", action="store_true", help="only rewrite the .md and .png from rl_curves.json")
     args = parser.parse_args()
     expert = args.expert_obs or ROOT / "bags" / f"expert_{args.obs_size}px"
     RESULTS.mkdir(parents=True, exist_ok=True)
     out_json = RESULTS / "rl_curves.json"
     results = json.loads(out_json.read_text()) if out_json.exists() else {"curves": {}}
+    if args.report:
+        report(results)
+        return
     config = {
         "lr": 1e-4, "gamma": 0.99, "tau": 0.02, "batch_size": 16, "replay_size": args.replay, "seed_steps": 100, "update_every": 2,
         "epsilon_start": 1.0, "epsilon_end": 0.05, "epsilon_decay_steps": args.epsilon_decay or args.steps // 2,
@@ -96,13 +116,7 @@ def main() -> None:
             out_json.write_text(json.dumps(results, indent=1))
 
         train_rl(learner, args.steps, args.runs / name, 1000, args.mode, args.obs_size, 0, args.eval_every, 1, on_eval)
-    rows = ["| variant | last eval (parcels) | best | mean of the last 5 evals |", "|---|---|---|---|"]
-    for name, points in results["curves"].items():
-        picked = [p for _, p in points]
-        if picked:
-            rows.append(f"| {name} | {picked[-1]} | {max(picked)} | {sum(picked[-5:]) / len(picked[-5:]):.1f} |")
-    (RESULTS / "rl_curves.md").write_text("\n".join(rows) + "\n")
-    plot(results["curves"], RESULTS / "rl_curves.png", f"{args.mode}, {args.obs_size} px, width {args.width}, {args.steps} steps")
+    report(results)
 
 
 if __name__ == "__main__":
