@@ -11,7 +11,7 @@ The paper's configuration is the same command with --obs-size 160 --width 1 --st
 URSfO's expert observations are recorded at the run's --obs-size when missing.
 Writes experiments/results/rl_curves.{json,md,png}.
 
-    .venv/bin/python experiments/rl_curves.py [--steps 6000] [--variants dql ursfo_v1 ursfo_v2]
+    .venv/bin/python experiments/rl_curves.py [--steps 6000] [--variants dql ursfo_v1 ursfo_v2] [--seeds 0 1 2]
 """
 
 from __future__ import annotations
@@ -38,15 +38,24 @@ def ensure_expert_obs(folder: Path, obs_size: int, episodes: int) -> None:
         subprocess.run([*cmd, "--out", str(folder), "--log-dir", str(ROOT / "runs" / "record-rl")], check=True)
 
 
-def plot(curves: dict[str, list[tuple[int, int]]], path: Path, title: str) -> None:
+def plot(runs: dict[str, dict[str, list[list[int]]]], path: Path, title: str) -> None:
+    """Each variant's curve per seed (thin) and, with several seeds, their mean (thick)."""
     import matplotlib
 
     matplotlib.use("Agg")
     from matplotlib import pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7, 4))
-    for name, points in curves.items():
-        ax.plot([s for s, _ in points], [p for _, p in points], label=name, marker=".", linewidth=1)
+    for colour, name in zip(("tab:blue", "tab:orange", "tab:green"), VARIANTS, strict=True):
+        curves = [run[name] for run in runs.values() if run.get(name)]
+        for points in curves:
+            ax.plot([s for s, _ in points], [p for _, p in points], color=colour, linewidth=0.6, alpha=0.5 if len(curves) > 1 else 1)
+        common = min(len(c) for c in curves) if curves else 0
+        if len(curves) > 1 and common:
+            mean = [statistics.mean(c[i][1] for c in curves) for i in range(common)]
+            ax.plot([s for s, _ in curves[0][:common]], mean, color=colour, linewidth=2, label=f"{name} (mean of {len(curves)} seeds)")
+        elif curves:
+            ax.lines[-1].set_label(name)
     ax.set_xlabel("environment steps")
     ax.set_ylabel("parcels picked on the evaluation scene (of 42)")
     ax.set_ylim(0, 42)
@@ -57,19 +66,33 @@ def plot(curves: dict[str, list[tuple[int, int]]], path: Path, title: str) -> No
     fig.savefig(path, dpi=120)
 
 
+def late_mean(points: list[list[int]], half: int) -> float | None:
+    """Mean parcels over the evaluations after step ``half`` (None before the run gets there)."""
+    late = [p for s, p in points if s > half]
+    return statistics.mean(late) if late else None
+
+
 def report(results: dict) -> None:
-    """Write the table (mean ± standard error over the evaluations in the run's second half, best, last) and the plot."""
-    rows = ["| variant | last evaluation at step | mean over the evaluations after step {half} | best | last |", "|---|---|---|---|---|"]
-    half = results["config"]["steps"] // 2
-    for name, points in results["curves"].items():
-        late = [p for s, p in points if s > half]
-        if points:
-            mean = f"{statistics.mean(late):.1f} ± {statistics.stdev(late) / len(late) ** 0.5:.1f}" if len(late) > 1 else "—"
-            rows.append(f"| {name} | {points[-1][0]} | {mean} | {max(p for _, p in points)} | {points[-1][1]} |")
-    rows[0] = rows[0].format(half=half)
-    (RESULTS / "rl_curves.md").write_text("\n".join(rows) + "\n")
+    """Write the table (per seed: mean over the evaluations in the run's second half; across
+    seeds: their mean ± standard error) and the plot."""
     c = results["config"]
-    plot(results["curves"], RESULTS / "rl_curves.png", f"{c['mode']}, {c['obs_size']} px, width {c['width']}, {c['steps']} steps")
+    half = c["steps"] // 2
+    seeds = sorted(results["runs"], key=int)
+    rows = [
+        f"| variant | {' | '.join(f'seed {s}' for s in seeds)} | mean ± s.e. over seeds | best evaluation |",
+        "|---|" + "---|" * (len(seeds) + 2),
+    ]
+    for name in VARIANTS:
+        means = [late_mean(results["runs"][s].get(name, []), half) for s in seeds]
+        done = [m for m in means if m is not None]
+        spread = f"{statistics.mean(done):.1f} ± {statistics.stdev(done) / len(done) ** 0.5:.1f}" if len(done) > 1 else "—"
+        best = max((p for s in seeds for _, p in results["runs"][s].get(name, [])), default="—")
+        cells = " | ".join("—" if m is None else f"{m:.1f}" for m in means)
+        rows.append(f"| {name} | {cells} | {spread} | {best} |")
+    note = f"Parcels of 42 on the evaluation scene, mean over the evaluations after step {half} of {c['steps']}."
+    (RESULTS / "rl_curves.md").write_text("\n".join([note, "", *rows]) + "\n")
+    title = f"{c['mode']}, {c['obs_size']} px, width {c['width']}, {c['steps']} steps"
+    plot(results["runs"], RESULTS / "rl_curves.png", title)
 
 
 def main() -> None:
@@ -82,40 +105,48 @@ def main() -> None:
     parser.add_argument("--epsilon-decay", type=int, default=None, help="default: half the steps")
     parser.add_argument("--lambda2-horizon", type=int, default=None, help="default: 90 %% of the steps")
     parser.add_argument("--eval-every", type=int, default=126)
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0], help="one run per seed and variant (training scenes 10000·seed + i)")
     parser.add_argument("--mode", default="side")
     parser.add_argument("--device", default="auto")
     parser.add_argument("--runs", type=Path, default=ROOT / "runs" / "rl_curves")
     parser.add_argument("--expert-obs", type=Path, default=None, help="default: bags/expert_<obs-size>px (10 episodes)")
     parser.add_argument("--report", action="store_true", help="only rewrite the .md and .png from rl_curves.json")
     args = parser.parse_args()
+    if any(not 0 <= seed < 100 for seed in args.seeds):
+        parser.error(f"--seeds must lie in [0, 100) (training scenes 10000·seed + i stay below the evaluation scenes): {args.seeds}")
     expert = args.expert_obs or ROOT / "bags" / f"expert_{args.obs_size}px"
     RESULTS.mkdir(parents=True, exist_ok=True)
     out_json = RESULTS / "rl_curves.json"
-    results = json.loads(out_json.read_text()) if out_json.exists() else {"curves": {}}
+    results = json.loads(out_json.read_text()) if out_json.exists() else {"runs": {}}
     if args.report:
         report(results)
         return
     config = {
         "lr": 1e-4, "gamma": 0.99, "tau": 0.02, "batch_size": 16, "replay_size": args.replay, "seed_steps": 100, "update_every": 2,
         "epsilon_start": 1.0, "epsilon_end": 0.05, "epsilon_decay_steps": args.epsilon_decay or args.steps // 2,
-        "width": args.width, "augment": False, "seed": args.seed, "lambda2_horizon_steps": args.lambda2_horizon or int(0.9 * args.steps),
+        "width": args.width, "augment": False, "lambda2_horizon_steps": args.lambda2_horizon or int(0.9 * args.steps),
     }  # fmt: skip
-    results["config"] = config | {"steps": args.steps, "obs_size": args.obs_size, "eval_every": args.eval_every, "mode": args.mode}
-    for name in args.variants:
-        algorithm, schedule = VARIANTS[name]
-        if algorithm == "ursfo":
-            ensure_expert_obs(expert, args.obs_size, 10)
-        seed_everything(args.seed)
-        options = config | ({"lambda2_schedule": schedule} if schedule else {})
-        learner = make_rl_learner(algorithm, options, args.obs_size, resolve_device(args.device), expert if schedule else None)
-        curve = results["curves"].setdefault(name, [])
+    shared = config | {"steps": args.steps, "obs_size": args.obs_size, "eval_every": args.eval_every, "mode": args.mode}
+    differs = sorted(k for k in shared if results.get("config", shared).get(k) != shared[k])
+    if differs:
+        sys.exit(f"{out_json} holds runs of another configuration (differs in {', '.join(differs)}); move it away to start afresh")
+    results["config"] = shared
+    for seed in args.seeds:
+        for name in args.variants:
+            algorithm, schedule = VARIANTS[name]
+            if algorithm == "ursfo":
+                ensure_expert_obs(expert, args.obs_size, 10)
+            seed_everything(seed)
+            options = config | {"seed": seed} | ({"lambda2_schedule": schedule} if schedule else {})
+            learner = make_rl_learner(algorithm, options, args.obs_size, resolve_device(args.device), expert if schedule else None)
+            curve = results["runs"].setdefault(str(seed), {}).setdefault(name, [])
 
-        def on_eval(step: int, result: dict, curve=curve) -> None:
-            curve[:] = [p for p in curve if p[0] < step] + [(step, result["picked"])]
-            out_json.write_text(json.dumps(results, indent=1))
+            def on_eval(step: int, result: dict, curve=curve) -> None:
+                curve[:] = [p for p in curve if p[0] < step] + [[step, result["picked"]]]
+                out_json.write_text(json.dumps(results, indent=1))
 
-        train_rl(learner, args.steps, args.runs / name, 1000, args.mode, args.obs_size, 0, args.eval_every, 1, on_eval)
+            run_dir = args.runs / f"seed{seed}" / name
+            train_rl(learner, args.steps, run_dir, 1000, args.mode, args.obs_size, 10_000 * seed, args.eval_every, 1, on_eval)
     report(results)
 
 
