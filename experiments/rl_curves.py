@@ -8,8 +8,10 @@ parcels picked there are the curve. The reduced configuration (the defaults here
 1 -> 0.05 over the first half, lambda2 over 90 % of the run; everything else is Table 3.
 The paper's configuration is the same command with --obs-size 160 --width 1 --steps
 200000 --replay 200000 --epsilon-decay 20000 --lambda2-horizon 180000 (a GPU's work).
-URSfO's expert observations are recorded at the run's --obs-size when missing.
-Writes experiments/results/rl_curves.{json,md,png}.
+For reference the table has a uniformly random pixel policy on the same scene, and, per
+run, the newest checkpoint's greedy episode there (outcomes, and how often a miss is
+followed by the same pixel). URSfO's expert observations are recorded at the run's
+--obs-size when missing. Writes experiments/results/rl_curves.{json,md,png}.
 
     .venv/bin/python experiments/rl_curves.py [--steps 6000] [--variants dql ursfo_v1 ursfo_v2] [--seeds 0 1 2]
 """
@@ -17,14 +19,23 @@ Writes experiments/results/rl_curves.{json,md,png}.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import statistics
 import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+import torch
+
+from pickcell_core.episode import run_episode
+from pickcell_core.learning import checkpoint
 from pickcell_core.learning.device import resolve_device, seed_everything
+from pickcell_core.learning.evaluate import EVAL_FIRST_SEED, evaluate
+from pickcell_core.learning.policy import QMapPolicy, random_pixel
 from pickcell_core.learning.train import make_rl_learner, train_rl
+from pickcell_core.sim.cell import PickingCell
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "experiments" / "results"
@@ -38,8 +49,40 @@ def ensure_expert_obs(folder: Path, obs_size: int, episodes: int) -> None:
         subprocess.run([*cmd, "--out", str(folder), "--log-dir", str(ROOT / "runs" / "record-rl")], check=True)
 
 
-def plot(runs: dict[str, dict[str, list[list[int]]]], path: Path, title: str) -> None:
-    """Each variant's curve per seed (thin) and, with several seeds, their mean (thick)."""
+def random_baseline(mode: str, obs_size: int, runs: int = 10) -> list[int]:
+    """Parcels a uniformly random pixel policy picks on the evaluation scene, one episode per
+    random stream 0 .. runs - 1: the level a learned greedy policy has to beat."""
+    picked = []
+    for stream in range(runs):
+        rng = np.random.default_rng(stream)
+        picked.append(evaluate(lambda obs, rng=rng: random_pixel(obs.shape[:2], rng), 1, EVAL_FIRST_SEED, mode, obs_size)["picked"])
+    return picked
+
+
+def final_episode(run_dir: Path, mode: str, obs_size: int) -> dict:
+    """The newest checkpoint's greedy episode on the evaluation scene: its outcomes, and how
+    often a miss is followed by the same pixel (a miss leaves the image, hence the arg-max, as
+    it was)."""
+    policy = QMapPolicy.from_checkpoint(checkpoint.newest(run_dir), torch.device("cpu"))
+    cell = PickingCell(obs_size)
+    try:
+        attempts = run_episode(cell, policy.act, EVAL_FIRST_SEED, mode)["per_attempt"]
+    finally:
+        cell.close()
+    pairs = list(itertools.pairwise(attempts))
+    return {
+        "step": policy.meta["step"],
+        "picked": sum(a["outcome"] == "success" for a in attempts),
+        "outcomes": {o: sum(a["outcome"] == o for a in attempts) for o in sorted({a["outcome"] for a in attempts})},
+        "misses_followed": sum(a["outcome"] != "success" for a, _ in pairs),
+        "same_pixel_after_miss": sum(a["outcome"] != "success" and a["pixel"] == b["pixel"] for a, b in pairs),
+        "distinct_pixels": len({tuple(a["pixel"]) for a in attempts}),
+    }
+
+
+def plot(runs: dict[str, dict[str, list[list[int]]]], random_picked: list[int], path: Path, title: str) -> None:
+    """Each variant's curve per seed (thin) and, with several seeds, their mean (thick); the
+    random policy's mean as a dashed line."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -56,6 +99,7 @@ def plot(runs: dict[str, dict[str, list[list[int]]]], path: Path, title: str) ->
             ax.plot([s for s, _ in curves[0][:common]], mean, color=colour, linewidth=2, label=f"{name} (mean of {len(curves)} seeds)")
         elif curves:
             ax.lines[-1].set_label(name)
+    ax.axhline(statistics.mean(random_picked), color="grey", linestyle="--", label=f"random pixels (mean of {len(random_picked)})")
     ax.set_xlabel("environment steps")
     ax.set_ylabel("parcels picked on the evaluation scene (of 42)")
     ax.set_ylim(0, 42)
@@ -89,10 +133,20 @@ def report(results: dict) -> None:
         best = max((p for s in seeds for _, p in results["runs"][s].get(name, [])), default="—")
         cells = " | ".join("—" if m is None else f"{m:.1f}" for m in means)
         rows.append(f"| {name} | {cells} | {spread} | {best} |")
+    rand = results["random_baseline"]
+    spread = f"{statistics.mean(rand):.1f} ± {statistics.stdev(rand) / len(rand) ** 0.5:.1f}"
+    rows.append(f"| random pixels ({len(rand)} episodes) | {' | '.join('' for _ in seeds)} | {spread} | {max(rand)} |")
     note = f"Parcels of 42 on the evaluation scene, mean over the evaluations after step {half} of {c['steps']}."
-    (RESULTS / "rl_curves.md").write_text("\n".join([note, "", *rows]) + "\n")
+    final = ["| seed | variant | step | picked | outcomes | misses followed by the same pixel | distinct pixels |", "|---" * 7 + "|"]
+    for seed in seeds:
+        for name, f in results.get("final", {}).get(seed, {}).items():
+            outcomes = ", ".join(f"{k} {v}" for k, v in f["outcomes"].items())
+            same = f"{f['same_pixel_after_miss']} of {f['misses_followed']}"
+            final.append(f"| {seed} | {name} | {f['step']} | {f['picked']} | {outcomes} | {same} | {f['distinct_pixels']} |")
+    last = "The newest checkpoint of each run, one greedy episode on the evaluation scene:"
+    (RESULTS / "rl_curves.md").write_text("\n".join([note, "", *rows, "", last, "", *final]) + "\n")
     title = f"{c['mode']}, {c['obs_size']} px, width {c['width']}, {c['steps']} steps"
-    plot(results["runs"], RESULTS / "rl_curves.png", title)
+    plot(results["runs"], rand, RESULTS / "rl_curves.png", title)
 
 
 def main() -> None:
@@ -110,7 +164,7 @@ def main() -> None:
     parser.add_argument("--device", default="auto")
     parser.add_argument("--runs", type=Path, default=ROOT / "runs" / "rl_curves")
     parser.add_argument("--expert-obs", type=Path, default=None, help="default: bags/expert_<obs-size>px (10 episodes)")
-    parser.add_argument("--report", action="store_true", help="only rewrite the .md and .png from rl_curves.json")
+    parser.add_argument("--report", action="store_true", help="only rewrite the .md and .png (measures a missing random baseline)")
     args = parser.parse_args()
     if any(not 0 <= seed < 100 for seed in args.seeds):
         parser.error(f"--seeds must lie in [0, 100) (training scenes 10000·seed + i stay below the evaluation scenes): {args.seeds}")
@@ -119,6 +173,14 @@ def main() -> None:
     out_json = RESULTS / "rl_curves.json"
     results = json.loads(out_json.read_text()) if out_json.exists() else {"runs": {}}
     if args.report:
+        c = results["config"]
+        results.setdefault("random_baseline", random_baseline(c["mode"], c["obs_size"]))
+        for seed, run in results["runs"].items():
+            for name in run:
+                if checkpoint.newest(args.runs / f"seed{seed}" / name) and name not in results.setdefault("final", {}).get(seed, {}):
+                    final = final_episode(args.runs / f"seed{seed}" / name, c["mode"], c["obs_size"])
+                    results["final"].setdefault(seed, {})[name] = final
+        out_json.write_text(json.dumps(results, indent=1))
         report(results)
         return
     config = {
@@ -131,6 +193,7 @@ def main() -> None:
     if differs:
         sys.exit(f"{out_json} holds runs of another configuration (differs in {', '.join(differs)}); move it away to start afresh")
     results["config"] = shared
+    results.setdefault("random_baseline", random_baseline(args.mode, args.obs_size))
     for seed in args.seeds:
         for name in args.variants:
             algorithm, schedule = VARIANTS[name]
@@ -147,6 +210,8 @@ def main() -> None:
 
             run_dir = args.runs / f"seed{seed}" / name
             train_rl(learner, args.steps, run_dir, 1000, args.mode, args.obs_size, 10_000 * seed, args.eval_every, 1, on_eval)
+            results.setdefault("final", {}).setdefault(str(seed), {})[name] = final_episode(run_dir, args.mode, args.obs_size)
+            out_json.write_text(json.dumps(results, indent=1))
     report(results)
 
 
