@@ -24,6 +24,7 @@ import json
 import statistics
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -32,7 +33,7 @@ import torch
 from pickcell_core.episode import run_episode
 from pickcell_core.learning import checkpoint
 from pickcell_core.learning.device import resolve_device, seed_everything
-from pickcell_core.learning.evaluate import EVAL_FIRST_SEED, evaluate
+from pickcell_core.learning.evaluate import EVAL_FIRST_SEED
 from pickcell_core.learning.policy import QMapPolicy, random_pixel
 from pickcell_core.learning.train import make_rl_learner, train_rl
 from pickcell_core.sim.cell import PickingCell
@@ -49,28 +50,30 @@ def ensure_expert_obs(folder: Path, obs_size: int, episodes: int) -> None:
         subprocess.run([*cmd, "--out", str(folder), "--log-dir", str(ROOT / "runs" / "record-rl")], check=True)
 
 
+def scene_episode(act: Callable[[np.ndarray], tuple[int, int]], mode: str, obs_size: int) -> dict:
+    """One episode of ``act`` on the evaluation scene, as ``run_episode`` summarises it."""
+    cell = PickingCell(obs_size)
+    try:
+        return run_episode(cell, act, EVAL_FIRST_SEED, mode)
+    finally:
+        cell.close()
+
+
 def random_baseline(mode: str, obs_size: int, runs: int = 10) -> list[int]:
     """Parcels a uniformly random pixel policy picks on the evaluation scene, one episode per
     random stream 0 .. runs - 1: the level a learned greedy policy has to beat."""
-    picked = []
-    for stream in range(runs):
-        rng = np.random.default_rng(stream)
-        picked.append(evaluate(lambda obs, rng=rng: random_pixel(obs.shape[:2], rng), 1, EVAL_FIRST_SEED, mode, obs_size)["picked"])
-    return picked
+    rngs = [np.random.default_rng(stream) for stream in range(runs)]
+    return [scene_episode(lambda obs, rng=rng: random_pixel(obs.shape[:2], rng), mode, obs_size)["picked"] for rng in rngs]
 
 
-def final_episode(run_dir: Path, mode: str, obs_size: int) -> dict:
-    """The newest checkpoint's greedy episode on the evaluation scene: its outcomes, and how
-    often a miss is followed by the same pixel (a miss leaves the image, hence the arg-max, as
-    it was)."""
+def record_final(results: dict, seed: str, name: str, run_dir: Path) -> None:
+    """Store the newest checkpoint's greedy episode on the evaluation scene: its outcomes, and
+    how often a miss is followed by the same pixel (a miss leaves the image, hence the
+    arg-max, as it was)."""
     policy = QMapPolicy.from_checkpoint(checkpoint.newest(run_dir), torch.device("cpu"))
-    cell = PickingCell(obs_size)
-    try:
-        attempts = run_episode(cell, policy.act, EVAL_FIRST_SEED, mode)["per_attempt"]
-    finally:
-        cell.close()
+    attempts = scene_episode(policy.act, results["config"]["mode"], results["config"]["obs_size"])["per_attempt"]
     pairs = list(itertools.pairwise(attempts))
-    return {
+    results.setdefault("final", {}).setdefault(seed, {})[name] = {
         "step": policy.meta["step"],
         "picked": sum(a["outcome"] == "success" for a in attempts),
         "outcomes": {o: sum(a["outcome"] == o for a in attempts) for o in sorted({a["outcome"] for a in attempts})},
@@ -78,6 +81,11 @@ def final_episode(run_dir: Path, mode: str, obs_size: int) -> dict:
         "same_pixel_after_miss": sum(a["outcome"] != "success" and a["pixel"] == b["pixel"] for a, b in pairs),
         "distinct_pixels": len({tuple(a["pixel"]) for a in attempts}),
     }
+
+
+def mean_se(values: list[float]) -> str:
+    """'mean ± standard error' of two or more values, else '—'."""
+    return f"{statistics.mean(values):.1f} ± {statistics.stdev(values) / len(values) ** 0.5:.1f}" if len(values) > 1 else "—"
 
 
 def plot(runs: dict[str, dict[str, list[list[int]]]], random_picked: list[int], path: Path, title: str) -> None:
@@ -128,14 +136,12 @@ def report(results: dict) -> None:
     ]
     for name in VARIANTS:
         means = [late_mean(results["runs"][s].get(name, []), half) for s in seeds]
-        done = [m for m in means if m is not None]
-        spread = f"{statistics.mean(done):.1f} ± {statistics.stdev(done) / len(done) ** 0.5:.1f}" if len(done) > 1 else "—"
+        spread = mean_se([m for m in means if m is not None])
         best = max((p for s in seeds for _, p in results["runs"][s].get(name, [])), default="—")
         cells = " | ".join("—" if m is None else f"{m:.1f}" for m in means)
         rows.append(f"| {name} | {cells} | {spread} | {best} |")
     rand = results["random_baseline"]
-    spread = f"{statistics.mean(rand):.1f} ± {statistics.stdev(rand) / len(rand) ** 0.5:.1f}"
-    rows.append(f"| random pixels ({len(rand)} episodes) | {' | '.join('' for _ in seeds)} | {spread} | {max(rand)} |")
+    rows.append(f"| random pixels ({len(rand)} episodes) | {' | '.join('' for _ in seeds)} | {mean_se(rand)} | {max(rand)} |")
     note = f"Parcels of 42 on the evaluation scene, mean over the evaluations after step {half} of {c['steps']}."
     final = ["| seed | variant | step | picked | outcomes | misses followed by the same pixel | distinct pixels |", "|---" * 7 + "|"]
     for seed in seeds:
@@ -177,9 +183,9 @@ def main() -> None:
         results.setdefault("random_baseline", random_baseline(c["mode"], c["obs_size"]))
         for seed, run in results["runs"].items():
             for name in run:
-                if checkpoint.newest(args.runs / f"seed{seed}" / name) and name not in results.setdefault("final", {}).get(seed, {}):
-                    final = final_episode(args.runs / f"seed{seed}" / name, c["mode"], c["obs_size"])
-                    results["final"].setdefault(seed, {})[name] = final
+                run_dir = args.runs / f"seed{seed}" / name
+                if checkpoint.newest(run_dir) and name not in results.get("final", {}).get(seed, {}):
+                    record_final(results, seed, name, run_dir)
         out_json.write_text(json.dumps(results, indent=1))
         report(results)
         return
@@ -210,7 +216,7 @@ def main() -> None:
 
             run_dir = args.runs / f"seed{seed}" / name
             train_rl(learner, args.steps, run_dir, 1000, args.mode, args.obs_size, 10_000 * seed, args.eval_every, 1, on_eval)
-            results.setdefault("final", {}).setdefault(str(seed), {})[name] = final_episode(run_dir, args.mode, args.obs_size)
+            record_final(results, str(seed), name, run_dir)
             out_json.write_text(json.dumps(results, indent=1))
     report(results)
 
