@@ -72,6 +72,7 @@ def test_different_seeds_give_different_walls():
 
 
 def test_out_of_workspace_pixel_is_refused_before_any_motion(cell):
+    cell.reset(0, "side", failure="keep")  # under discard the miss takes a parcel away (test_task.py)
     steps, joints = cell.world.sim_steps, cell.world.joint_positions()
     attempt = cell.pick((0, 0))  # background: the sky, 6 m away
     assert attempt.result.outcome.value == "out_of_workspace" and attempt.result.sim_steps == 0

@@ -2,7 +2,10 @@
 
 An action is a pick pixel (row, col) of the current observation; the reward is the task
 reward f = 1 - 2 * accuracy_error on success, else 0. An episode ends (terminated) when
-no parcel is left, or is cut (truncated) after T = 42 attempts.
+no parcel is left, or is cut (truncated) after T = 42 attempts with parcels left. What a
+failed attempt does is the failure rule (``failure``, see pickcell_core.task): under
+``discard`` (the default, the paper's simulator) it takes a parcel away, so every episode
+terminates within 42 attempts; under ``keep`` the wall stays and episodes can be truncated.
 """
 
 from __future__ import annotations
@@ -17,20 +20,26 @@ from gymnasium import spaces
 from pickcell_core.policies.expert import ScriptedExpert
 from pickcell_core.sim import constants as C
 from pickcell_core.sim.camera import Frame
-from pickcell_core.sim.cell import Attempt, PickingCell, validate_mode
+from pickcell_core.sim.cell import Attempt, PickingCell
+from pickcell_core.task import DEFAULT_FAILURE, validate_failure, validate_mode
 
 
 class PickingEnv(gym.Env):
-    """Sequential picking from pixels: 42 parcels, 42 attempts, one pixel per attempt."""
+    """Sequential picking from pixels: 42 parcels, up to 42 attempts, one pixel per attempt."""
 
     metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "render_fps": 4}
 
     def __init__(
-        self, obs_size: int = C.DEFAULT_OBS_SIZE_PX, mode: str = "side", render_path: str = "fast", render_mode: str | None = None
+        self,
+        obs_size: int = C.DEFAULT_OBS_SIZE_PX,
+        mode: str = "side",
+        render_path: str = "fast",
+        render_mode: str | None = None,
+        failure: str = DEFAULT_FAILURE,
     ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
-        self.mode = validate_mode(mode)
+        self.mode, self.failure = validate_mode(mode), validate_failure(failure)
         self.render_mode = render_mode
         self.cell = PickingCell(obs_size, render_path)
         n = self.cell.obs_size_px
@@ -56,10 +65,11 @@ class PickingEnv(gym.Env):
         super().reset(seed=seed)
         self.mode = mode
         episode_seed = seed if seed is not None else int(self.np_random.integers(2**31 - 1))
-        frame = self.cell.reset(episode_seed, self.mode)
+        frame = self.cell.reset(episode_seed, self.mode, failure=self.failure)
         return self._obs(frame), {
             "seed": episode_seed,
             "mode": self.mode,
+            "failure": self.failure,
             "picked": 0,
             "attempts": 0,
             "parcels_left": len(self.cell.world.parcels),
@@ -68,10 +78,7 @@ class PickingEnv(gym.Env):
     def step(self, action: Any) -> tuple[dict, float, bool, bool, dict]:
         """Pick at ``action`` = (row, col); ValueError (nothing moves) for a bad action."""
         attempt = self.cell.pick(action)
-        left = len(self.cell.world.parcels)
-        terminated = left == 0
-        truncated = not terminated and self.cell.done
-        return self._obs(self.cell.frame), float(attempt.reward), terminated, truncated, self._info(attempt)
+        return self._obs(self.cell.frame), float(attempt.reward), self.cell.terminated, self.cell.truncated, self._info(attempt)
 
     def expert_action(self) -> np.ndarray:
         """The scripted expert's pick for the current frame (privileged: labels, poses)."""
@@ -101,4 +108,5 @@ class PickingEnv(gym.Env):
             "picked": ep.picked,
             "attempts": len(ep.attempts),
             "parcels_left": len(self.cell.world.parcels),
+            "discarded_id": attempt.discarded_id,
         }

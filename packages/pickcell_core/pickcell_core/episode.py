@@ -12,6 +12,7 @@ import numpy as np
 from pickcell_core.policies.expert import ScriptedExpert
 from pickcell_core.sim.cell import PickingCell
 from pickcell_core.sim.primitives import Outcome, PickResult
+from pickcell_core.task import DEFAULT_FAILURE
 
 POLICIES = ("expert", "random")
 
@@ -34,8 +35,9 @@ def make_policy(name: str, cell: PickingCell, mode: str, seed: int) -> Callable[
     raise ValueError(f"policy must be one of {POLICIES}, got {name!r}")
 
 
-def attempt_record(pixel: tuple[int, int], result: PickResult, reward: float) -> dict:
-    """One attempt as the episode summary lists it."""
+def attempt_record(pixel: tuple[int, int], result: PickResult, reward: float, discarded_id: int = -1) -> dict:
+    """One attempt as the episode summary lists it (``discarded_id``: the parcel the failure
+    rule took away after it, -1 for none)."""
     return {
         "pixel": list(pixel),
         "outcome": result.outcome.value,
@@ -44,13 +46,14 @@ def attempt_record(pixel: tuple[int, int], result: PickResult, reward: float) ->
         "parcel_id": result.parcel_id,
         "reward": round(reward, 6),
         "sim_steps": result.sim_steps,
+        "discarded_id": discarded_id,
     }
 
 
 def summary(episode: dict, per_attempt: list[dict], parcels_left: int, wall_s: float, sim_steps: int) -> dict:
     """The episode summary printed by ``pickcell episode --json`` and ``pickcell up --json``.
 
-    ``episode`` holds seed, mode, obs_size and render_path."""
+    ``episode`` holds seed, mode, failure, obs_size and render_path."""
     counts = Counter(a["outcome"] for a in per_attempt)
     return {
         **episode,
@@ -59,6 +62,7 @@ def summary(episode: dict, per_attempt: list[dict], parcels_left: int, wall_s: f
         "parcels_left": parcels_left,
         "outcomes": {o.value: counts.get(o.value, 0) for o in Outcome},
         "return": round(sum(a["reward"] for a in per_attempt), 6),
+        "discarded": sum(a.get("discarded_id", -1) >= 0 for a in per_attempt),
         "wall_s": round(wall_s, 4),
         "sim_steps": sim_steps,
         "sim_steps_per_pick": round(sim_steps / max(1, len(per_attempt)), 1),
@@ -69,18 +73,23 @@ def summary(episode: dict, per_attempt: list[dict], parcels_left: int, wall_s: f
 def summarise(cell: PickingCell, wall_s: float) -> dict:
     """Summary of the cell's current episode."""
     ep = cell.episode
-    info = {"seed": ep.seed, "mode": ep.mode, "obs_size": cell.obs_size_px, "render_path": cell.camera.render_path}
-    records = [attempt_record(a.pixel, a.result, a.reward) for a in ep.attempts]
+    info = {"seed": ep.seed, "mode": ep.mode, "failure": ep.failure, "obs_size": cell.obs_size_px, "render_path": cell.camera.render_path}
+    records = [attempt_record(a.pixel, a.result, a.reward, a.discarded_id) for a in ep.attempts]
     return summary(info, records, len(cell.world.parcels), wall_s, cell.world.sim_steps)  # steps counted from the reset
 
 
 def run_episode(
-    cell: PickingCell, policy: str | Callable[[np.ndarray], tuple[int, int]], seed: int, mode: str, on_frame: Callable | None = None
+    cell: PickingCell,
+    policy: str | Callable[[np.ndarray], tuple[int, int]],
+    seed: int,
+    mode: str,
+    on_frame: Callable | None = None,
+    failure: str = DEFAULT_FAILURE,
 ) -> dict:
-    """Reset ``cell`` with ``seed``/``mode``, run the episode with ``policy`` (a name of
-    POLICIES, or a callable from the RGB observation to a pixel), summarise it."""
+    """Reset ``cell`` with ``seed``/``mode``/``failure``, run the episode with ``policy`` (a name
+    of POLICIES, or a callable from the RGB observation to a pixel), summarise it."""
     start_s = time.perf_counter()
-    cell.reset(seed, mode)
+    cell.reset(seed, mode, failure=failure)
     act = (lambda: policy(cell.frame.rgb)) if callable(policy) else make_policy(policy, cell, mode, seed)
     if on_frame:
         on_frame(cell.frame)

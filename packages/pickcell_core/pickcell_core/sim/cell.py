@@ -1,9 +1,11 @@
 """One picking cell: the world, its wall, camera and pick primitive, and the episode.
 
-The task of the paper: T = 42 pick attempts, each chosen as a pixel of the current
+The task of the paper: up to T = 42 pick attempts, each chosen as a pixel of the current
 observation; the score is the number of parcels delivered to the conveyor. Parcels
-that fall stay in the world. A pixel goes to a robot-frame point through the depth at
-that pixel (the frame it was chosen on), then to a side or top pick by mode.
+that fall stay in the world; what a failed attempt does is the failure rule (task.py:
+``discard`` takes the last-generated parcel away, ``keep`` leaves the wall as it is). A
+pixel goes to a robot-frame point through the depth at that pixel (the frame it was
+chosen on), then to a side or top pick by mode.
 """
 
 from __future__ import annotations
@@ -16,17 +18,11 @@ import numpy as np
 
 from pickcell_core.sim import constants as C
 from pickcell_core.sim.camera import Camera, Frame
-from pickcell_core.sim.primitives import Outcome, PickPrimitive, PickResult
+from pickcell_core.sim.primitives import SETTLE_BUDGET_STEPS, Outcome, PickPrimitive, PickResult
 from pickcell_core.sim.scene import spawn_wall
 from pickcell_core.sim.suction import Suction
 from pickcell_core.sim.world import World
-
-
-def task_reward(success: bool, accuracy_error_m: float) -> float:
-    """f(s, a) = 1 - w * accuracy_error on success, else 0 (w = 2)."""
-    if not success or not math.isfinite(accuracy_error_m):
-        return 0.0
-    return 1.0 - C.ACCURACY_WEIGHT * accuracy_error_m
+from pickcell_core.task import DEFAULT_FAILURE, episode_end, parcel_to_discard, task_reward, validate_failure, validate_mode
 
 
 def validate_pixel(pixel: object, size_px: int) -> tuple[int, int]:
@@ -51,13 +47,6 @@ def validate_pixel(pixel: object, size_px: int) -> tuple[int, int]:
     return out[0], out[1]
 
 
-def validate_mode(mode: object) -> str:
-    """The mode, or ValueError naming the bad value and the valid ones."""
-    if mode not in C.MODES:
-        raise ValueError(f"mode must be one of {C.MODES}, got {mode!r}")
-    return str(mode)
-
-
 @dataclass
 class Attempt:
     """One pick of an episode, as the summary reports it."""
@@ -66,6 +55,7 @@ class Attempt:
     point_m: tuple[float, float, float]
     result: PickResult
     reward: float
+    discarded_id: int = -1  # the parcel the failure rule took away after this attempt (-1: none)
 
 
 @dataclass
@@ -74,7 +64,9 @@ class EpisodeState:
 
     seed: int
     mode: str
+    failure: str = DEFAULT_FAILURE
     attempts: list[Attempt] = field(default_factory=list)
+    discarded: list[int] = field(default_factory=list)  # parcels the failure rule took away
 
     @property
     def picked(self) -> int:
@@ -83,7 +75,7 @@ class EpisodeState:
 
 
 class PickingCell:
-    """A simulated cell that runs 42-attempt episodes of pixel picks."""
+    """A simulated cell that runs episodes of up to 42 pixel picks."""
 
     def __init__(self, obs_size_px: int = C.DEFAULT_OBS_SIZE_PX, render_path: str = "fast") -> None:
         self.world = World()
@@ -98,25 +90,35 @@ class PickingCell:
         """Side of the square observation (pixels)."""
         return self.camera.obs_size_px
 
-    def reset(self, seed: int, mode: str = "side", capture: bool = True) -> Frame | None:
+    def reset(self, seed: int, mode: str = "side", capture: bool = True, failure: str = DEFAULT_FAILURE) -> Frame | None:
         """Start an episode: a new seeded wall, the arm out of view; returns the first frame
-        (``capture=False``: the frames come from elsewhere, e.g. the camera node)."""
-        mode = validate_mode(mode)
+        (``capture=False``: the frames come from elsewhere, e.g. the camera node).
+        ``failure`` is the failure rule of the episode (task.py)."""
+        mode, failure = validate_mode(mode), validate_failure(failure)
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
             raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
         self.suction.forget()
         self.world.rebuild()
         self.primitive.home()
         spawn_wall(self.world, np.random.default_rng(int(seed)))
-        self.episode = EpisodeState(int(seed), mode)
+        self.episode = EpisodeState(int(seed), mode, failure)
         self.frame = self.camera.capture() if capture else None
         return self.frame
 
     @property
+    def terminated(self) -> bool:
+        """True once no parcel is left: the task is over."""
+        return episode_end(len(self._require_episode().attempts), len(self.world.parcels))[0]
+
+    @property
+    def truncated(self) -> bool:
+        """True once the attempts are spent with parcels left (a time limit)."""
+        return episode_end(len(self._require_episode().attempts), len(self.world.parcels))[1]
+
+    @property
     def done(self) -> bool:
-        """True once all attempts are spent or no parcel is left."""
-        ep = self._require_episode()
-        return len(ep.attempts) >= C.ATTEMPTS_PER_EPISODE or not self.world.parcels
+        """True once the episode is over: terminated or truncated."""
+        return self.terminated or self.truncated
 
     def pick(
         self,
@@ -128,8 +130,10 @@ class PickingCell:
         """Attempt the pick at ``pixel`` (row, col). The point comes from ``xyz_m``, the
         robot-frame points of the frame the pixel was chosen on (default: the cell's own
         current frame, which is then captured anew as soon as the arm is out of view).
-        ``on_view_clear`` is called once the next frame can be taken (see
-        PickPrimitive.execute): the camera node renders then, during the rest of the motion."""
+        ``on_view_clear`` is called once the next frame can be taken (at the drop pose, see
+        PickPrimitive.execute, or after the attempt and the failure rule): the camera node
+        renders then, during the rest of the motion where it can. A failure that comes after
+        the view was cleared changes the wall under ``discard``: the view is cleared again."""
         ep = self._require_episode()
         row, col = validate_pixel(pixel, self.obs_size_px)
         if self.done:
@@ -146,10 +150,24 @@ class PickingCell:
                 on_view_clear()
 
         result = self.primitive.execute(point, ep.mode, on_waypoint, view_clear)
-        reward = task_reward(result.outcome == Outcome.SUCCESS, result.accuracy_error_m)
-        attempt = Attempt((row, col), tuple(float(v) for v in point), result, reward)
+        success = result.outcome == Outcome.SUCCESS
+        discarded = None if success or ep.failure == "keep" else self.discard()
+        if not result.view_cleared or discarded is not None:
+            view_clear()
+        reward = task_reward(success, result.accuracy_error_m)
+        attempt = Attempt((row, col), tuple(float(v) for v in point), result, reward, -1 if discarded is None else discarded)
         ep.attempts.append(attempt)
         return attempt
+
+    def discard(self) -> int | None:
+        """The failure rule ``discard``: take the last-generated parcel away, let the wall
+        settle; the parcel's id (None if none was left)."""
+        body = parcel_to_discard(self.world.parcels)
+        if body is not None:
+            self.world.discard_parcel(body)
+            self.world.settle(SETTLE_BUDGET_STEPS)
+            self._require_episode().discarded.append(body)
+        return body
 
     def parcel_poses(self) -> dict[int, tuple[np.ndarray, np.ndarray]]:
         """Privileged: the true pose of every parcel in the world (for the expert)."""

@@ -54,6 +54,7 @@ class PickResult:
     accuracy_error_m: float = math.nan  # set once a parcel was gripped
     parcel_id: int = -1
     sim_steps: int = 0
+    view_cleared: bool = False  # on_view_clear was called during the attempt
 
 
 def pick_type_for(z_m: float, mode: str) -> str:
@@ -182,21 +183,19 @@ class PickPrimitive:
     ) -> PickResult:
         """Try to pick the parcel at ``target_m`` and deliver it to the conveyor.
 
-        ``on_view_clear`` is called once, as soon as the camera sees the world as the next
-        pick will find it: at the drop pose if the wall is at rest (the arm and its parcel
-        are over the conveyor, out of the camera's view, and nothing in view moves again
-        during the attempt), else at the end (also when the robot never moved). A frame
-        taken then overlaps the rest of the motion."""
+        ``on_view_clear`` is called at the drop pose if the wall is at rest there (the arm
+        and its parcel are over the conveyor, out of the camera's view, and nothing in view
+        moves again during the attempt): a frame taken then overlaps the rest of the motion.
+        ``result.view_cleared`` says whether it was; if not, the caller takes the next
+        frame itself once the attempt is over (the cell does, after its failure rule)."""
         notify = on_waypoint or (lambda name: None)
         view_clear = on_view_clear or (lambda: None)
-        cleared = False
         start = self.world.sim_steps
         target_m = np.asarray(target_m, float)
         kind = pick_type_for(float(target_m[2]), mode)
         result = PickResult(Outcome.SUCCESS, kind)
         if not in_workspace(target_m):
             result.outcome = Outcome.OUT_OF_WORKSPACE
-            view_clear()
             return result
         euler = C.SIDE_PICK_EULER if kind == "side" else C.TOP_PICK_EULER
         approach = np.array([1.0, 0.0, 0.0]) if kind == "side" else np.array([0.0, 0.0, -1.0])
@@ -205,7 +204,6 @@ class PickPrimitive:
         lines = None if q_pre is None else self.plan_guarded(pre_pick, target_m, approach, C.APPROACH_OVERSHOOT_M, euler, q_pre)
         if lines is None or not self.carry_reachable(target_m, kind, lines[1][-1]):  # refused before the robot moves
             result.outcome = Outcome.UNREACHABLE
-            view_clear()
             return result
         try:
             notify("pre_pick")
@@ -241,7 +239,7 @@ class PickPrimitive:
             notify("descent")
             if self.world.at_rest:
                 view_clear()
-                cleared = True
+                result.view_cleared = True
             held = self.suction.held
             belt_z = C.CONVEYOR_CENTER_M[2] + C.CONVEYOR_HALF_EXTENTS_M[2]
             centre, rot = self.world.parcel_pose(held)
@@ -263,8 +261,6 @@ class PickPrimitive:
         notify("out_of_camera")
         self._return_out_of_camera()
         self.world.settle(SETTLE_BUDGET_STEPS)
-        if not cleared:
-            view_clear()
         result.sim_steps = self.world.sim_steps - start
         return result
 

@@ -165,6 +165,14 @@ class World:
         self.parcels.remove(body)
         del self.parcel_rgba[body]
 
+    def discard_parcel(self, body: int) -> None:
+        """Take a parcel away (the failure rule ``discard``) and wake the others, so that none
+        is left floating where it rested on the one removed."""
+        self.remove_parcel(body)
+        for other in self.parcels:
+            pb.changeDynamics(other, -1, activationState=pb.ACTIVATION_STATE_WAKE_UP, physicsClientId=self.client_id)
+        self.mark_moving()
+
     def clear_parcels(self) -> None:
         """Remove every parcel."""
         for body in list(self.parcels):
