@@ -25,7 +25,7 @@ import torch
 from torch.nn import functional as F
 
 from pickcell_core.episode import make_policy
-from pickcell_core.learning.double_dqn import DoubleDQN, DQLConfig, td_target
+from pickcell_core.learning.dql import DQL, DQLConfig, double_dqn_target
 from pickcell_core.learning.qmap import to_input
 from pickcell_core.learning.replay import Batch, ReplayBuffer
 from pickcell_core.sim.cell import PickingCell
@@ -34,20 +34,20 @@ BATCH = 16
 MAX_REPLAY_BYTES = 2 * 1024**3
 
 
-def per_sample_update(learner: DoubleDQN, batch: Batch) -> None:
+def per_sample_update(learner: DQL, batch: Batch) -> None:
     """The baseline: the same Double-DQN step, one sample at a time."""
     learner.optim.zero_grad(set_to_none=True)
     for i in range(len(batch.obs)):
         x = to_input(torch.as_tensor(batch.obs[i : i + 1]))
         next_x = to_input(torch.as_tensor(batch.next_obs[i : i + 1]))
-        r, done = torch.as_tensor(batch.reward[i : i + 1]), torch.as_tensor(batch.done[i : i + 1])
-        y = td_target(learner.policy.net, learner.target, r, next_x, done, learner.cfg.gamma)
+        r, terminated = torch.as_tensor(batch.reward[i : i + 1]), torch.as_tensor(batch.terminated[i : i + 1]).float()
+        y = double_dqn_target(learner.policy.net, learner.targets[0], r, next_x, terminated, learner.cfg.gamma)
         index = torch.as_tensor([[int(batch.action[i, 0]) * x.shape[3] + int(batch.action[i, 1])]])
         q = learner.policy.net(x).flatten(1).gather(1, index).squeeze(1)
         (F.mse_loss(q, y) / len(batch.obs)).backward()
     learner.optim.step()
     with torch.no_grad():
-        for p_target, p in zip(learner.target.parameters(), learner.policy.net.parameters(), strict=True):
+        for p_target, p in zip(learner.targets[0].parameters(), learner.policy.net.parameters(), strict=True):
             p_target.lerp_(p, learner.cfg.tau)
 
 
@@ -57,7 +57,7 @@ def _batch(size_px: int, rng: np.random.Generator) -> Batch:
         action=rng.integers(0, size_px, (BATCH, 2)),
         reward=rng.random(BATCH, dtype=np.float32),
         next_obs=rng.integers(0, 256, (BATCH, size_px, size_px, 3), dtype=np.uint8),
-        done=np.zeros(BATCH, np.float32),
+        terminated=np.zeros(BATCH, bool),
     )
 
 
@@ -72,7 +72,7 @@ def _rate(fn, repeats: int) -> float:
 
 
 def updates_per_s(size_px: int, width: float, repeats: int) -> dict:
-    learner = DoubleDQN(DQLConfig(width=width, batch_size=BATCH), torch.device("cpu"))
+    learner = DQL(DQLConfig(width=width, batch_size=BATCH, critic="double_dqn"), torch.device("cpu"))
     batch = _batch(size_px, np.random.default_rng(0))
     batched = _rate(lambda: learner.update(batch), repeats)
     looped = _rate(lambda: per_sample_update(learner, batch), repeats)
@@ -80,7 +80,7 @@ def updates_per_s(size_px: int, width: float, repeats: int) -> dict:
 
 
 def inference_ms(width: float, frames: list[np.ndarray]) -> float:
-    policy = DoubleDQN(DQLConfig(width=width), torch.device("cpu")).policy
+    policy = DQL(DQLConfig(width=width, critic="double_dqn"), torch.device("cpu")).policy
     policy.q_values(frames[0])
     times = []
     for frame in frames[:20]:
@@ -116,7 +116,7 @@ def replay_bytes(transitions: int, frames: list[np.ndarray]) -> dict:
     for t in range(transitions):
         if t % 42 == 0:
             replay.start_episode(frames[t % len(frames)])
-        replay.add((0, 0), 0.0, frames[(t + 1) % len(frames)], done=t % 42 == 41)
+        replay.add((0, 0), 0.0, frames[(t + 1) % len(frames)], terminated=t % 42 == 41)
     held = replay.nbytes()
     raw = (transitions + transitions // 42) * frames[0].nbytes
     return {

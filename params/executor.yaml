@@ -3,3 +3,4 @@
   ros__parameters:
     obs_size: 160                           # as the camera's
     capture_timeout_s: 10.0                 # wait this long for the camera's frame, s
+    failure: discard                        # what a failed attempt does: discard (the last-generated parcel goes; the paper's code) or keep

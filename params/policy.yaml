@@ -4,6 +4,7 @@
     obs_size: 160                           # as the camera's and the checkpoint's
     checkpoint: ""                          # path of a bc/dql/ursfo .safetensors checkpoint (required)
     epsilon: 0.0                            # 0: greedy; the trainer raises it while exploring
+    temperature: 0.0                        # > 0: Boltzmann exploration, softmax(Q / temperature); the trainer sets it
     seed: 0                                 # seeds the exploration
     device: cpu                             # auto | cpu | cuda
     frame_id: camera_color_optical_frame    # of the Q-map image

@@ -1,4 +1,5 @@
-# Parameters of the trainer node; defaults are the paper's (Table 3). `pickcell train` sets them per run.
+# Parameters of the trainer node; defaults are the paper's (Table 3; its public code where the text is silent).
+# `pickcell train` sets them per run (`--preset cpu` for the CPU configuration).
 /**/trainer:
   ros__parameters:
     algorithm: dql                          # What to learn
@@ -13,10 +14,16 @@
     batch_size: 16                          # Transitions (or demonstrations, bc: paper 1) per update
     lr: 0.0001                              # Adam learning rate of the Q network
     gamma: 0.99                             # Discount
-    tau: 0.02                               # Soft update of the target network
+    tau: 0.02                               # Soft update of the target networks
     replay_size: 200000                     # Transitions kept in replay
     seed_steps: 100                         # Uniformly random picks before the first update
     update_every: 2                         # Environment steps per update
+    failure: discard                        # Failure rule of the cells (their executors' parameter), kept in the checkpoints
+    critic: clipped_double_q                # clipped_double_q (public code) or double_dqn (van Hasselt)
+    exploration: boltzmann                  # boltzmann (softmax of Q / temperature) or epsilon (-greedy)
+    temperature: 1.0                        # boltzmann: temperature
+    loss: mse                               # TD loss: mse or huber
+    cut_unchanged: false                    # No bootstrap through a step that left the image unchanged
     epsilon_start: 1.0                      # Epsilon-greedy after the seed steps ...
     epsilon_end: 0.05                       # ... falling linearly to this
     epsilon_decay_steps: 20000              # over this many environment steps

@@ -59,3 +59,18 @@ def test_eval_refuses_a_checkpoint_of_another_algorithm_or_a_missing_one(tmp_pat
 def test_train_refuses_a_width_that_crashes_onednn(tmp_path):
     proc = run("train", "dql", "--in-process", "--steps", "1", "--width", "0.125", "--out", str(tmp_path))
     assert proc.returncode == 2 and "greater than or equal to 0.15" in proc.stderr
+
+
+def test_preset_cpu_sets_the_learner_an_explicit_option_wins_and_eval_keeps_the_rule(tmp_path):
+    out = tmp_path / "run"
+    args = ["train", "dql", "--preset", "cpu", "--in-process", "--steps", "4", "--seed-steps", "2", "--batch", "2"]
+    proc = run(*args, "--gamma", "0.7", "--failure", "keep", "--eval-every", "0", "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    meta = json.loads((out / "step_00000004.json").read_text())
+    assert meta["failure"] == "keep" and meta["obs_size"] == 64 and meta["critic"] == "double_dqn"
+    assert meta["config"]["gamma"] == 0.7 and meta["config"]["lr"] == 5e-4 and meta["config"]["width"] == 0.25
+    proc = run("eval", "--checkpoint", str(out / "step_00000004.safetensors"), "--scenes", "1", "--json")
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads(proc.stdout)
+    assert result["failure"] == "keep" and result["per_scene"][0]["attempts"] == 42  # keep: the attempt budget
+    assert {"picked_per_scene", "return_per_scene"} <= set(result)

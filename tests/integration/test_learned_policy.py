@@ -157,7 +157,7 @@ def _ursfo_after_updates(obs: np.ndarray, nxt: np.ndarray) -> URSfO:
     replay = ReplayBuffer(64, (160, 160, 3), seed=0)
     replay.start_episode(obs[0])
     for t in range(8):
-        replay.add((t, t), 0.5, nxt[t], done=False)
+        replay.add((t, t), 0.5, nxt[t], terminated=False)
     for _ in range(2):
         learner.learn(replay)
     return learner

@@ -1,5 +1,6 @@
-"""pickcell_core.learning: network, Double-DQN target, LSGAN + gradient penalty, schedules,
-replay, checkpoints, augmentation. Small networks and images so that it runs in seconds."""
+"""pickcell_core.learning: network, Double-DQN and clipped double-Q targets, LSGAN + gradient
+penalty, Boltzmann sampling, schedules, replay (termination vs truncation), checkpoints,
+augmentation. Small networks and images so that it runs in seconds."""
 
 from __future__ import annotations
 
@@ -14,8 +15,8 @@ from torch import nn
 from pickcell_core.learning import checkpoint
 from pickcell_core.learning.augment import augment
 from pickcell_core.learning.bc import BC, BCConfig
-from pickcell_core.learning.double_dqn import DoubleDQN, DQLConfig, td_target
-from pickcell_core.learning.policy import QMapPolicy
+from pickcell_core.learning.dql import DQL, DQLConfig, clipped_double_q_target, double_dqn_target
+from pickcell_core.learning.policy import QMapPolicy, choose_pixel
 from pickcell_core.learning.qmap import QMapNet
 from pickcell_core.learning.replay import ReplayBuffer
 from pickcell_core.learning.schedules import lambda2
@@ -25,6 +26,7 @@ CPU = torch.device("cpu")
 
 
 def test_qmap_maps_an_image_to_one_value_per_pixel_and_every_layer_gets_a_gradient():
+    torch.manual_seed(0)  # a random draw of this narrow net can leave a 1x1 conv with all-dead ReLUs on one input
     net = QMapNet(width=0.125)
     out = net(torch.rand(2, 3, 32, 48))
     assert out.shape == (2, 32, 48)
@@ -64,17 +66,65 @@ def test_double_dqn_target_selects_with_online_and_evaluates_with_target():
     # two samples, 1 x 3 maps
     online = FixedQ(torch.tensor([[[0.1, 0.9, 0.3]], [[0.8, 0.2, 0.1]]]))
     target = FixedQ(torch.tensor([[[5.0, 2.0, 7.0]], [[1.5, 9.0, 4.0]]]))
-    reward, done = torch.tensor([1.0, 0.5]), torch.tensor([0.0, 1.0])
-    y = td_target(online, target, reward, torch.zeros(2, 3, 1, 3), done, gamma=0.9)
-    # sample 0: online argmax = pixel 1 -> target 2.0 -> 1 + 0.9 * 2.0; sample 1: done -> 0.5
+    reward, terminated = torch.tensor([1.0, 0.5]), torch.tensor([0.0, 1.0])
+    y = double_dqn_target(online, target, reward, torch.zeros(2, 3, 1, 3), terminated, gamma=0.9)
+    # sample 0: online argmax = pixel 1 -> target 2.0 -> 1 + 0.9 * 2.0; sample 1: terminated -> 0.5
     assert torch.allclose(y, torch.tensor([1.0 + 0.9 * 2.0, 0.5]))
     # plain DQN would have taken the target's own max (7.0): Double DQN must not
     assert not math.isclose(y[0].item(), 1.0 + 0.9 * 7.0)
 
 
+def test_clipped_double_q_target_takes_the_best_pixel_of_the_smaller_critic():
+    q1 = FixedQ(torch.tensor([[[4.0, 1.0, 6.0]], [[2.0, 8.0, 0.0]]]))
+    q2 = FixedQ(torch.tensor([[[5.0, 9.0, 3.0]], [[3.0, 1.0, 7.0]]]))
+    reward, terminated = torch.tensor([0.5, 1.0]), torch.tensor([0.0, 1.0])
+    y = clipped_double_q_target(q1, q2, reward, torch.zeros(2, 3, 1, 3), terminated, gamma=0.5)
+    # sample 0: min = (4, 1, 3) -> max 4 -> 0.5 + 0.5 * 4; sample 1 terminated: the reward alone
+    assert torch.allclose(y, torch.tensor([0.5 + 0.5 * 4.0, 1.0]))
+    # neither critic's own max (6 or 9), nor the max of one critic's arg-max valued by the other
+    assert not any(math.isclose(y[0].item(), 0.5 + 0.5 * v) for v in (6.0, 9.0, 3.0))
+
+
+def test_truncation_keeps_the_bootstrap_and_termination_cuts_it():
+    cfg = DQLConfig(width=0.125, batch_size=2, seed_steps=0, critic="double_dqn", gamma=0.9, lr=1e-12)
+    learner = DQL(cfg, CPU)
+    replay = ReplayBuffer(10, (16, 16, 3), seed=0)
+    replay.start_episode(_frame(0, 16))
+    replay.add((1, 1), 0.0, _frame(50, 16), terminated=False, truncated=True)  # the attempt budget ran out
+    replay.start_episode(_frame(100, 16))
+    replay.add((2, 2), 0.0, _frame(150, 16), terminated=True)  # the wall is empty
+    batch = replay.sample(64)
+    assert set(batch.terminated[batch.obs[:, 0, 0, 0] == 0]) == {False}
+    assert set(batch.terminated[batch.obs[:, 0, 0, 0] == 100]) == {True}
+    with pytest.raises(RuntimeError, match="start_episode"):
+        replay.add((0, 0), 0.0, _frame(1, 16), False)  # a truncated episode ends the frame chain too
+    metrics = learner.update(batch)
+    nxt = torch.as_tensor(batch.next_obs).permute(0, 3, 1, 2).float() / 255
+    with torch.no_grad():
+        v = learner.targets[0](nxt).flatten(1).gather(1, learner.critics[0](nxt).flatten(1).argmax(1, keepdim=True)).squeeze(1)
+    expected = torch.where(torch.as_tensor(batch.terminated), 0.0, 0.9 * v)
+    assert math.isclose(metrics["target_mean"], expected.mean().item(), rel_tol=1e-4, abs_tol=1e-6)
+    assert expected[~torch.as_tensor(batch.terminated)].abs().min() > 0  # the truncated step does bootstrap
+
+
+def test_boltzmann_sampling_follows_the_softmax_of_q():
+    q = np.log(np.array([[1.0, 2.0, 4.0, 1.0]]))  # softmax: 1/8, 2/8, 4/8, 1/8
+    rng = np.random.default_rng(1)
+    draws = [choose_pixel(q, 0.0, 1.0, rng)[1] for _ in range(40_000)]  # frequencies within 6 standard errors
+    freq = np.bincount(draws, minlength=4) / len(draws)
+    assert np.allclose(freq, [1 / 8, 2 / 8, 4 / 8, 1 / 8], atol=0.015)
+    hot = [choose_pixel(q, 0.0, 2.0, rng)[1] for _ in range(40_000)]  # T = 2: softmax(q / 2) ~ sqrt(1, 2, 4, 1)
+    weights = np.sqrt([1.0, 2.0, 4.0, 1.0])
+    assert np.allclose(np.bincount(hot, minlength=4) / len(hot), weights / weights.sum(), atol=0.015)
+    assert choose_pixel(q, 0.0, 0.0, rng) == (0, 2)  # T = 0: the arg-max
+    uniform = [choose_pixel(q, 1.0, 0.0, rng)[1] for _ in range(8000)]  # epsilon = 1: uniformly random
+    assert np.allclose(np.bincount(uniform, minlength=4) / len(uniform), 0.25, atol=0.03)
+
+
 def test_lsgan_loss_on_a_tiny_example():
     loss = lsgan_loss(torch.tensor([1.0, 0.0]), torch.tensor([-1.0, 1.0]))
-    assert math.isclose(loss.item(), (0 + 1) / 2 + (0 + 4) / 2)
+    # 1/2 mean((D_E - 1)^2) + 1/2 mean((D_pi + 1)^2) = 1/2 * (0 + 1) / 2 + 1/2 * (0 + 4) / 2
+    assert math.isclose(loss.item(), 0.25 + 1.0)
 
 
 class PairProduct(nn.Module):
@@ -88,9 +138,20 @@ def test_gradient_penalty_is_taken_at_the_real_pair():
     x = torch.tensor([[[[3.0]]]])
     next_x = torch.tensor([[[[4.0]]]])
     gp = gradient_penalty(PairProduct(), x, next_x)
-    assert math.isclose(gp.item(), (5.0 - 1.0) ** 2)  # ||(4, 3)|| = 5
+    assert math.isclose(gp.item(), 0.5 * 5.0**2)  # zero-centred: 1/2 ||(4, 3)||^2
     twice = gradient_penalty(PairProduct(), x, x)  # the public simulator's bug: the current frame twice
     assert not math.isclose(twice.item(), gp.item())
+
+
+def test_discriminator_loss_by_hand():
+    """L_D = 1/2 E_E[(D - 1)^2] + 1/2 E_pi[(D + 1)^2] + (w / 2) E_E[||grad D||^2] on D = sum(s * s')."""
+    d = PairProduct()
+    ex, ex_next = torch.tensor([[[[1.0]]], [[[2.0]]]]), torch.tensor([[[[2.0]]], [[[0.5]]]])
+    ag, ag_next = torch.tensor([[[[3.0]]]]), torch.tensor([[[[-1.0]]]])
+    loss = lsgan_loss(d(ex, ex_next), d(ag, ag_next)) + 10.0 * gradient_penalty(d, ex, ex_next)
+    # D_E = (2, 1), D_pi = -3; grads at the expert pairs: (2, 1) and (0.5, 2)
+    by_hand = 0.5 * ((2 - 1) ** 2 + (1 - 1) ** 2) / 2 + 0.5 * (-3 + 1) ** 2 + 10 / 2 * ((4 + 1) + (0.25 + 4)) / 2
+    assert math.isclose(loss.item(), by_hand, rel_tol=1e-6)
 
 
 def test_style_reward():
@@ -117,7 +178,7 @@ def test_replay_keeps_next_state_equal_to_the_next_state_within_an_episode_never
         replay.start_episode(_frame(value))
         for t in range(length):
             value += 1
-            replay.add((t, t), float(value), _frame(value), done=t == length - 1)
+            replay.add((t, t), float(value), _frame(value), terminated=t == length - 1)
         value += 10  # the next episode starts on a frame no transition of this one ends on
     assert len(replay) == 7 and len(replay.frames) == 7 + 2  # each frame stored once
     batch = replay.sample(200)
@@ -125,23 +186,24 @@ def test_replay_keeps_next_state_equal_to_the_next_state_within_an_episode_never
         assert s_next == s + 1  # consecutive frames of one episode
     assert set(batch.obs[:, 0, 0, 0]) == {0, 1, 2, 13, 14, 15, 16}
     with pytest.raises(RuntimeError, match="start_episode"):
-        replay.add((0, 0), 0.0, _frame(1), False)  # after a done step, a new episode must start
+        replay.add((0, 0), 0.0, _frame(1), False)  # after an episode's last step, a new episode must start
 
 
 def test_replay_evicts_the_oldest_and_frees_their_frames():
     replay = ReplayBuffer(5, (8, 8, 3))
     replay.start_episode(_frame(0))
     for v in range(1, 13):
-        replay.add((0, 0), 0.0, _frame(v), done=False)
+        replay.add((0, 0), 0.0, _frame(v), terminated=False)
     assert len(replay) == 5 and len(replay.frames) == 6
     assert set(replay.sample(100).obs[:, 0, 0, 0]) == {7, 8, 9, 10, 11}
     with pytest.raises(ValueError, match="uint8"):
         replay.add((0, 0), 0.0, np.zeros((8, 8, 3), np.float32), False)
 
 
-def test_checkpoint_round_trip_resumes_exactly(tmp_path):
-    cfg = DQLConfig(width=0.125, batch_size=2, seed_steps=0)
-    a = DoubleDQN(cfg, CPU)
+@pytest.mark.parametrize("critic", ["clipped_double_q", "double_dqn"])
+def test_checkpoint_round_trip_resumes_exactly(tmp_path, critic):
+    cfg = DQLConfig(width=0.125, batch_size=2, seed_steps=0, critic=critic)
+    a = DQL(cfg, CPU)
 
     def replay() -> ReplayBuffer:
         memory = ReplayBuffer(10, (16, 16, 3), seed=1)
@@ -155,14 +217,21 @@ def test_checkpoint_round_trip_resumes_exactly(tmp_path):
     path = checkpoint.save(tmp_path / "ck", *a.state())
     assert path.suffix == ".safetensors" and path.with_suffix(".json").is_file()
     assert not list(tmp_path.glob("*.tmp"))
-    b = DoubleDQN(DQLConfig(width=0.125, batch_size=2, seed_steps=0, seed=99), CPU)
+    b = DQL(DQLConfig(width=0.125, batch_size=2, seed_steps=0, seed=99, critic=critic), CPU)
     b.load_state(*checkpoint.load(path))
     assert b.step == 7 and b.updates == 1
-    for (k, p), q in zip(a.policy.net.state_dict().items(), b.policy.net.state_dict().values(), strict=True):
-        assert torch.equal(p, q), k
+    for net_a, net_b in zip(a.critics + a.targets, b.critics + b.targets, strict=True):
+        for (k, p), q in zip(net_a.state_dict().items(), net_b.state_dict().values(), strict=True):
+            assert torch.equal(p, q), k
     ma, mb = a.learn(replay()), b.learn(replay())  # same optimiser state and weights
     assert ma == mb
-    assert QMapPolicy.from_checkpoint(path, CPU).net.width == 0.125
+    loaded = QMapPolicy.from_checkpoint(checkpoint.save(tmp_path / "now", *a.state()), CPU)
+    assert loaded.net.width == 0.125 and len(loaded.nets) == len(a.policy.nets)  # clipped double-Q acts with both targets
+    obs = _frame(77, 16)
+    assert np.allclose(loaded.q_values(obs), a.policy.q_values(obs))
+    other = "double_dqn" if critic == "clipped_double_q" else "clipped_double_q"
+    with pytest.raises(checkpoint.CheckpointMismatchError, match="critic"):
+        DQL(DQLConfig(width=0.125, critic=other), CPU).load_state(*checkpoint.load(path))
 
 
 def test_checkpoint_of_another_shape_or_algorithm_is_refused_with_what_differs(tmp_path):
@@ -170,7 +239,7 @@ def test_checkpoint_of_another_shape_or_algorithm_is_refused_with_what_differs(t
     with pytest.raises(checkpoint.CheckpointMismatchError, match=r"width is 0.125 in the checkpoint, 0.25 here"):
         BC(BCConfig(width=0.25), CPU).load_state(*checkpoint.load(path))
     with pytest.raises(checkpoint.CheckpointMismatchError, match=r"algorithm is 'bc', expected 'dql'"):
-        DoubleDQN(DQLConfig(width=0.125), CPU).load_state(*checkpoint.load(path))
+        DQL(DQLConfig(width=0.125), CPU).load_state(*checkpoint.load(path))
     with pytest.raises(FileNotFoundError, match="does not exist"):
         checkpoint.load(tmp_path / "missing")
     meta = json.loads(path.with_suffix(".json").read_text())
@@ -209,7 +278,11 @@ def test_bc_learns_to_point_at_a_marked_pixel():
         img[r - 1 : r + 2, c - 1 : c + 2] = (255, 40, 40)
     learner = BC(BCConfig(width=0.25, lr=1e-3, batch_size=8), CPU)
     first = learner.update(obs, pixels)
-    for _ in range(100):
+    assert first["loss"] > 6.0  # ln(1024) = 6.9: no idea yet
+    # Measured: 80-90 updates to loss < 1 with every pixel right (AVX-512 and AVX2, 1 and 2
+    # threads), up to 150 on another CPU; the budget is 3x that, and the first such update ends it.
+    for _ in range(450):
         last = learner.update(obs, pixels)
-    assert first["loss"] > 6.0 and last["loss"] < 1.0  # from ln(1024) = 6.9 towards 0
-    assert last["pixel_accuracy"] == 1.0
+        if last["loss"] < 1.0 and last["pixel_accuracy"] == 1.0:
+            break
+    assert last["loss"] < 1.0 and last["pixel_accuracy"] == 1.0

@@ -36,3 +36,38 @@ class Actor(enum.StrEnum):
     def node(self) -> str:
         """The executable of this actor."""
         return {"expert": "expert", "learned": "policy"}[self.value]
+
+
+class Failure(enum.StrEnum):
+    """What a failed attempt does to the wall (pickcell_core.task)."""
+
+    discard = "discard"
+    keep = "keep"
+
+
+class Preset(enum.StrEnum):
+    """Named learner configurations (pickcell_core.learning.presets)."""
+
+    paper = "paper"
+    cpu = "cpu"
+
+
+class Critic(enum.StrEnum):
+    """Q-learning critics."""
+
+    clipped_double_q = "clipped_double_q"
+    double_dqn = "double_dqn"
+
+
+class Exploration(enum.StrEnum):
+    """How a training pick is chosen from the Q map."""
+
+    boltzmann = "boltzmann"
+    epsilon = "epsilon"
+
+
+class Loss(enum.StrEnum):
+    """TD loss."""
+
+    mse = "mse"
+    huber = "huber"

@@ -8,9 +8,10 @@ from typing import Annotated
 
 import typer
 
-from pickcell.choices import Actor, Mode, Policy, RenderPath
+from pickcell.choices import Actor, Failure, Mode, Policy, RenderPath
 from pickcell.learning_cli import evaluate, train_app
 
+FAILURE_HELP = "What a failed attempt does: discard (takes the last-generated parcel away, as the paper's code) or keep."
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="pickcell: learning sequential picking from pixels.")
 app.add_typer(train_app, name="train")
 app.command("eval")(evaluate)
@@ -28,10 +29,11 @@ def episode(
     mode: Annotated[Mode, typer.Option(help="side: side picks only; side_top: top picks below z = 0.5 m.")] = Mode.side,
     obs_size: Annotated[int, typer.Option("--obs-size", min=16, max=1024, help="Observation side in pixels.")] = 160,
     render_path: Annotated[RenderPath, typer.Option(help="Camera render path.")] = RenderPath.fast,
+    failure: Annotated[Failure, typer.Option(help=FAILURE_HELP)] = Failure.discard,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object instead of a summary line.")] = False,
     save_frames: Annotated[Path | None, typer.Option(help="Write the first and last camera frame as PNG files here.")] = None,
 ) -> None:
-    """Run one 42-attempt episode in-process and print its summary."""
+    """Run one episode (up to 42 attempts) in-process and print its summary."""
     import cv2
 
     from pickcell_core.episode import run_episode
@@ -45,7 +47,7 @@ def episode(
 
     cell = PickingCell(obs_size, render_path.value)
     try:
-        summary = run_episode(cell, policy.value, seed, mode.value, on_frame=keep if save_frames else None)
+        summary = run_episode(cell, policy.value, seed, mode.value, on_frame=keep if save_frames else None, failure=failure.value)
     finally:
         cell.close()
     if save_frames:
@@ -83,6 +85,7 @@ def up(
     episodes: Annotated[int, typer.Option(min=1, help="Episodes per cell.")] = 1,
     seed: Annotated[int, typer.Option(min=0, help="Seed of the first episode; cell c of episode e gets seed + e * cells + c.")] = 0,
     mode: Annotated[Mode, typer.Option(help="side: side picks only; side_top: top picks below z = 0.5 m.")] = Mode.side,
+    failure: Annotated[Failure, typer.Option(help=FAILURE_HELP)] = Failure.discard,
     record: Annotated[Path | None, typer.Option(help="Record each cell's episodes as rosbag2 (MCAP) folders here.")] = None,
     domain_id: Annotated[int | None, typer.Option(min=0, max=232, help="ROS_DOMAIN_ID of the graph (default: a free one).")] = None,
     log_dir: Annotated[Path, typer.Option(help="Where each node's output goes.")] = Path("runs/up"),
@@ -95,7 +98,9 @@ def up(
     if (policy is Actor.learned) != (checkpoint is not None):
         typer.echo("error: --checkpoint goes with --policy learned, and --policy learned needs it", err=True)
         raise typer.Exit(2)
-    node_args = {} if checkpoint is None else {"policy": ["-p", f"checkpoint:={checkpoint.resolve()}"]}
+    node_args = {"executor": ["-p", f"failure:={failure.value}"]}
+    if checkpoint is not None:
+        node_args["policy"] = ["-p", f"checkpoint:={checkpoint.resolve()}"]
     graph = bringup.Graph(actor=policy.node, node_args=node_args, record_dir=record, **_graph_args(cells, domain_id, log_dir))
 
     def report(s: dict) -> None:
@@ -114,6 +119,7 @@ def record_expert(
     out: Annotated[Path, typer.Option(help="Folder for the episode bags (rosbag2, MCAP).")] = Path("bags/expert"),
     seed: Annotated[int, typer.Option(min=0, help="Seed of the first episode.")] = 0,
     mode: Annotated[Mode, typer.Option(help="Pick mode.")] = Mode.side,
+    failure: Annotated[Failure, typer.Option(help=FAILURE_HELP)] = Failure.discard,
     obs_size: Annotated[int, typer.Option(min=16, max=1024, help="Observation side, px (a multiple of 8 to train on).")] = 160,
     log_dir: Annotated[Path, typer.Option(help="Where each node's output goes.")] = Path("runs/record-expert"),
 ) -> None:
@@ -128,7 +134,7 @@ def record_expert(
         actor="expert",
         record_dir=out,
         record_topics=list(bringup.RECORDED_TOPICS),
-        node_args={"camera": size, "executor": size, "expert": size},
+        node_args={"camera": size, "executor": [*size, "-p", f"failure:={failure.value}"], "expert": size},
         **_graph_args(1, None, log_dir),
     )
     picked = []

@@ -1,6 +1,6 @@
 """executor: owns the cell's physics world and runs pick attempts.
 
-Serves ``reset_scene`` (seed, mode) and the ``execute_pick`` action (goal: a pixel and
+Serves ``reset_scene`` (seed, mode; the failure rule is the ``failure`` parameter) and the ``execute_pick`` action (goal: a pixel and
 the stamp of the frame it was chosen on). The pixel becomes a point through the depth
 image of that frame; a goal for an older frame, a pixel outside the image or NaN, or a
 goal after the episode's end is rejected with a reason and nothing moves. Publishes
@@ -28,9 +28,9 @@ from pickcell.conversions import OUTCOME_CODES, image_array, pose_msg
 from pickcell.params import Param, declare_all
 from pickcell.qos import LATCHED, RESULTS
 from pickcell_core.sim.camera import Deprojector, observation_intrinsics
-from pickcell_core.sim.cell import PickingCell, validate_mode
-from pickcell_core.sim.constants import ATTEMPTS_PER_EPISODE
+from pickcell_core.sim.cell import PickingCell
 from pickcell_core.sim.kinematics import ARM_JOINTS
+from pickcell_core.task import DEFAULT_FAILURE, FAILURE_RULES, may_be_last_attempt, validate_mode
 from pickcell_interfaces.action import ExecutePick
 from pickcell_interfaces.msg import EpisodeEvent, PickResult
 from pickcell_interfaces.srv import RenderScene, ResetScene
@@ -38,6 +38,9 @@ from pickcell_interfaces.srv import RenderScene, ResetScene
 PARAMS = (
     Param("obs_size", 160, "Side of the square observation, pixels (as the camera's)", 16, 1024),
     Param("capture_timeout_s", 10.0, "How long to wait for the camera's frame after a capture request, s", 0.1, 600.0),
+    Param(
+        "failure", DEFAULT_FAILURE, "What a failed attempt does: discard (the last-generated parcel goes) or keep", choices=FAILURE_RULES
+    ),
 )
 RESULT_TIMEOUT_S = 2
 
@@ -49,7 +52,7 @@ class ExecutorNode(Node):
         super().__init__("executor")
         p = declare_all(self, PARAMS)
         self.obs_size = p["obs_size"]
-        self.capture_timeout_s = p["capture_timeout_s"]
+        self.capture_timeout_s, self.failure = p["capture_timeout_s"], p["failure"]
         self.cell = PickingCell(self.obs_size, "fast")
         self.deprojector = Deprojector(observation_intrinsics(self.obs_size))
         self.episode_counter = 0
@@ -101,13 +104,13 @@ class ExecutorNode(Node):
             response.success, response.message = False, str(err)
             return response
         with self.lock:
-            self.cell.reset(request.seed, mode, capture=False)
+            self.cell.reset(request.seed, mode, capture=False, failure=self.failure)
             self.episode_counter += 1
             self.publish_episode(EpisodeEvent.STARTED)  # before the first frame, so recorders catch it
             self.capture()
             self.publish_joints()
         response.success, response.episode = True, self.episode_counter
-        response.message = f"episode {self.episode_counter}: seed {request.seed}, mode {mode}"
+        response.message = f"episode {self.episode_counter}: seed {request.seed}, mode {mode}, failure rule {self.failure}"
         return response
 
     def on_execute(self, goal_handle) -> ExecutePick.Result:
@@ -134,8 +137,8 @@ class ExecutorNode(Node):
                 self.publish_joints()
 
             # The next frame is rendered while the arm finishes its motion out of view;
-            # after the episode's last attempt, with its end (no actor acts on it).
-            last = len(self.cell.episode.attempts) == ATTEMPTS_PER_EPISODE - 1
+            # after an attempt that can end the episode, with its end (no actor acts on it).
+            last = may_be_last_attempt(len(self.cell.episode.attempts), len(self.cell.world.parcels))
             attempt = self.cell.pick((int(goal.row), int(goal.col)), feedback, self.latest_xyz, None if last else self.capture)
             if last:
                 self.capture()

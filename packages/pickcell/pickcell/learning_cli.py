@@ -10,13 +10,15 @@ resumes.
 
 from __future__ import annotations
 
+import enum
 import json
+from dataclasses import fields
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
-from pickcell.choices import Mode
+from pickcell.choices import Critic, Exploration, Failure, Loss, Mode, Preset
 
 train_app = typer.Typer(no_args_is_help=True, help="Train a pick policy: bc, dql or ursfo.")
 
@@ -32,9 +34,12 @@ Width = Annotated[
 CheckpointEvery = Annotated[int, typer.Option(min=1, help="Steps between checkpoints.")]
 InProcess = Annotated[bool, typer.Option("--in-process", help="Train on an in-process PickingCell, without ROS (default: the node graph).")]
 LogDir = Annotated[Path, typer.Option(help="Graph runs: where each node's output goes.")]
+FailureOpt = Annotated[
+    Failure, typer.Option(help="What a failed attempt does: discard (takes the last-generated parcel away: the paper's code) or keep.")
+]
 
 
-def _through_graph(algorithm: str, params: dict, out: Path, cells: int, obs_size: int, log_dir: Path) -> None:
+def _through_graph(algorithm: str, params: dict, out: Path, cells: int, obs_size: int, log_dir: Path, failure: str = "discard") -> None:
     """Run the trainer node with ``params`` over ``cells`` cells; exit with its code."""
     import os
 
@@ -49,7 +54,7 @@ def _through_graph(algorithm: str, params: dict, out: Path, cells: int, obs_size
     size = ["-p", f"obs_size:={obs_size}"]
     domain = int(os.environ.get("ROS_DOMAIN_ID", 0)) or 1 + os.getpid() % 100
     graph = bringup.Graph(cells=cells, actor="policy", domain_id=domain, log_dir=log_dir)
-    graph.node_args = {"camera": size, "executor": size, "policy": list(size)}
+    graph.node_args = {"camera": size, "executor": [*size, "-p", f"failure:={failure}"], "policy": list(size)}
     if algorithm == "ursfo":
         graph.node_args["reward"] = ["-p", "use_discriminator:=true"]
     with graph_errors("interrupted: the graph was shut down (the run resumes from its newest checkpoint)"):
@@ -118,22 +123,31 @@ def _train_rl(algorithm: str, options: dict, expert_obs: Path | None, rl: dict) 
 
 def _rl_command(algorithm: str):
     def command(
+        preset: Annotated[
+            Preset, typer.Option(help="Learner configuration: paper (Table 3 + public code) or cpu (learns in 10^3 steps on 2 cores).")
+        ] = Preset.paper,
         steps: Steps = 200_000,
         out: Out = Path(f"runs/{algorithm}"),
         mode: Annotated[Mode, typer.Option(help="Pick mode.")] = Mode.side,
-        obs_size: Annotated[int, typer.Option(min=16, max=512, help="Observation side, px (a multiple of 8).")] = 160,
-        width: Width = 1.0,
-        batch: Annotated[int, typer.Option(min=1, help="Transitions per update.")] = 16,
-        lr: Annotated[float, typer.Option(min=0.0, help="Adam learning rate of the Q-network.")] = 1e-4,
-        gamma: Annotated[float, typer.Option(min=0.0, max=1.0, help="Discount.")] = 0.99,
-        tau: Annotated[float, typer.Option(min=0.0, max=1.0, help="Soft update of the target network.")] = 0.02,
-        replay_size: Annotated[int, typer.Option(min=1, help="Transitions kept in replay.")] = 200_000,
-        seed_steps: Annotated[int, typer.Option(min=0, help="Random picks before the first update.")] = 100,
-        update_every: Annotated[int, typer.Option(min=1, help="Environment steps per update.")] = 2,
-        epsilon_start: Annotated[float, typer.Option(min=0.0, max=1.0, help="Epsilon-greedy after the seed steps.")] = 1.0,
-        epsilon_end: Annotated[float, typer.Option(min=0.0, max=1.0, help="Final epsilon.")] = 0.05,
-        epsilon_decay_steps: Annotated[int, typer.Option(min=0, help="Steps over which epsilon falls linearly.")] = 20_000,
-        augment: Annotated[bool, typer.Option(help="Random rigid rotation + shift of s, a, s'.")] = False,
+        failure: FailureOpt = Failure.discard,
+        obs_size: Annotated[int | None, typer.Option(min=16, max=512, help="Observation side, px (a multiple of 8) [preset].")] = None,
+        width: Annotated[float | None, typer.Option(min=0.15, max=4.0, help="Q-map network width multiplier [preset].")] = None,
+        batch: Annotated[int | None, typer.Option(min=1, help="Transitions per update [16].")] = None,
+        lr: Annotated[float | None, typer.Option(min=0.0, help="Adam learning rate of the Q-network [preset].")] = None,
+        gamma: Annotated[float | None, typer.Option(min=0.0, max=1.0, help="Discount [preset].")] = None,
+        tau: Annotated[float | None, typer.Option(min=0.0, max=1.0, help="Soft update of the target networks [0.02].")] = None,
+        replay_size: Annotated[int | None, typer.Option(min=1, help="Transitions kept in replay [preset].")] = None,
+        seed_steps: Annotated[int | None, typer.Option(min=0, help="Random picks before the first update [100].")] = None,
+        update_every: Annotated[int | None, typer.Option(min=1, help="Environment steps per update [preset].")] = None,
+        critic: Annotated[Critic | None, typer.Option(help="clipped_double_q (public code) or double_dqn (van Hasselt) [preset].")] = None,
+        exploration: Annotated[Exploration | None, typer.Option(help="boltzmann (softmax of Q) or epsilon (-greedy) [preset].")] = None,
+        temperature: Annotated[float | None, typer.Option(min=1e-6, help="boltzmann: softmax(Q / temperature) [1.0].")] = None,
+        epsilon_start: Annotated[float | None, typer.Option(min=0.0, max=1.0, help="epsilon: after the seed steps [1.0].")] = None,
+        epsilon_end: Annotated[float | None, typer.Option(min=0.0, max=1.0, help="epsilon: final value [0.05].")] = None,
+        epsilon_decay_steps: Annotated[int | None, typer.Option(min=0, help="epsilon: steps over which it falls [preset].")] = None,
+        loss: Annotated[Loss | None, typer.Option(help="TD loss: mse or huber [mse].")] = None,
+        cut_unchanged: Annotated[bool | None, typer.Option(help="No bootstrap through a step that left the image unchanged [no].")] = None,
+        augment: Annotated[bool | None, typer.Option(help="Random rigid rotation + shift of s, a, s' [no].")] = None,
         expert_obs: Annotated[Path | None, typer.Option(help="ursfo: folder of expert episode bags (only frames are read).")] = None,
         lambda2: Annotated[str, typer.Option(help="ursfo: lambda2 schedule v1 (0 -> 2) or v2 (2 -> 0).")] = "v1",
         lambda2_horizon: Annotated[int, typer.Option(min=0, help="ursfo: steps over which lambda2 changes.")] = 180_000,
@@ -147,36 +161,54 @@ def _rl_command(algorithm: str):
         cells: Annotated[int, typer.Option(min=1, max=16, help="Graph runs: cells to learn from.")] = 1,
         log_dir: LogDir = Path("runs/train-logs"),
     ) -> None:
-        options = {
+        from pickcell_core.learning.dql import DQLConfig
+        from pickcell_core.learning.presets import preset as preset_options
+
+        given = {
+            "obs_size": obs_size,
+            "width": width,
+            "batch_size": batch,
             "lr": lr,
             "gamma": gamma,
             "tau": tau,
-            "batch_size": batch,
             "replay_size": replay_size,
             "seed_steps": seed_steps,
             "update_every": update_every,
+            "critic": critic,
+            "exploration": exploration,
+            "temperature": temperature,
             "epsilon_start": epsilon_start,
             "epsilon_end": epsilon_end,
             "epsilon_decay_steps": epsilon_decay_steps,
-            "width": width,
+            "loss": loss,
+            "cut_unchanged": cut_unchanged,
             "augment": augment,
-            "seed": seed,
         }
+        defaults = {"obs_size": 160} | {f.name: f.default for f in fields(DQLConfig)}
+        chosen = (
+            defaults
+            | preset_options(preset.value)
+            | {k: v.value if isinstance(v, enum.Enum) else v for k, v in given.items() if v is not None}
+        )
+        size = chosen.pop("obs_size")
+        options = chosen | {"seed": seed}
         if algorithm == "ursfo":
             options |= {"lambda2_schedule": lambda2, "lambda2_horizon_steps": lambda2_horizon}
         if not in_process:
             params = options | {"algorithm": algorithm, "steps": steps, "out_dir": out.resolve(), "checkpoint_every": checkpoint_every}
-            params |= {"mode": mode.value, "obs_size": obs_size, "first_seed": first_seed, "device": device, "cells": cells}
+            params |= {"mode": mode.value, "failure": failure.value, "obs_size": size, "first_seed": first_seed, "device": device}
+            params["cells"] = cells
             if expert_obs is not None:
                 params["expert_obs"] = expert_obs.resolve()
-            _through_graph(algorithm, params, out, cells, obs_size, log_dir)
+            _through_graph(algorithm, params, out, cells, size, log_dir, failure.value)
             return
         rl = {
             "steps": steps,
             "out_dir": out,
             "checkpoint_every": checkpoint_every,
             "mode": mode.value,
-            "obs_size": obs_size,
+            "failure": failure.value,
+            "obs_size": size,
             "first_seed": first_seed,
             "eval_every": eval_every,
             "eval_scenes": eval_scenes,
@@ -185,8 +217,8 @@ def _rl_command(algorithm: str):
         _train_rl(algorithm, options, expert_obs, rl)
 
     command.__doc__ = {
-        "dql": "Double DQN on the task reward.",
-        "ursfo": "Double DQN on the task reward plus URSfO's style reward from expert observations.",
+        "dql": "Deep Q-learning on the task reward (clipped double-Q or Double DQN).",
+        "ursfo": "Deep Q-learning on the task reward plus URSfO's style reward from expert observations.",
     }[algorithm]
     return command
 
@@ -200,24 +232,29 @@ def evaluate(
     scenes: Annotated[int, typer.Option(min=1, help="Unseen scenes (episodes) to run.")] = 10,
     first_seed: Annotated[int | None, typer.Option(min=0, help="Seed of the first scene (default: the evaluation range).")] = None,
     mode: Annotated[Mode, typer.Option(help="Pick mode.")] = Mode.side,
+    failure: Annotated[
+        Failure | None, typer.Option(help="What a failed attempt does (default: the checkpoint's rule; discard if it has none).")
+    ] = None,
     device: Device = "auto",
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
 ) -> None:
-    """Greedy evaluation on unseen scenes: % of parcels picked, per scene and in total."""
+    """Greedy evaluation on unseen scenes: parcels picked and return (sum of f), per scene and in total."""
     from tqdm import tqdm
 
     from pickcell_core.learning.device import resolve_device
     from pickcell_core.learning.evaluate import EVAL_FIRST_SEED, check_unseen
     from pickcell_core.learning.evaluate import evaluate as run
     from pickcell_core.learning.policy import QMapPolicy
+    from pickcell_core.task import DEFAULT_FAILURE, validate_failure
 
     try:
         policy = QMapPolicy.from_checkpoint(checkpoint, resolve_device(device))
         first = EVAL_FIRST_SEED if first_seed is None else first_seed
         check_unseen(range(first, first + scenes), policy.meta.get("seeds_used", []))
         obs_size = int(policy.meta.get("obs_size", 160))
+        rule = validate_failure(failure.value if failure is not None else policy.meta.get("failure", DEFAULT_FAILURE))
         with tqdm(total=scenes, unit="scene", desc="eval") as bar:
-            result = run(policy.act, scenes, first, mode.value, obs_size, on_scene=lambda row: bar.update())
+            result = run(policy.act, scenes, first, mode.value, obs_size, on_scene=lambda row: bar.update(), failure=rule)
     except (FileNotFoundError, ValueError) as err:
         _fail(err)
     result |= {"checkpoint": str(checkpoint), "algorithm": policy.meta.get("algorithm"), "step": policy.meta.get("step")}
@@ -225,4 +262,7 @@ def evaluate(
         typer.echo(json.dumps(result))
         return
     per = " ".join(str(s["picked"]) for s in result["per_scene"])
-    typer.echo(f"{result['percent_picked']:.1f} % picked ({result['picked']} of {result['parcels']}); per scene: {per}")
+    typer.echo(
+        f"{result['percent_picked']:.1f} % picked ({result['picked']} of {result['parcels']}, {result['picked_per_scene']:.1f} per scene, "
+        f"return {result['return_per_scene']:.2f} per scene, failure rule {rule}); per scene: {per}"
+    )

@@ -1,7 +1,8 @@
 """policy: the learned actor, a Q-map network choosing the pick pixel of each new frame.
 
-Loads a bc/dql/ursfo checkpoint; greedy by default, epsilon-greedy while a trainer sets
-``epsilon`` (a ROS parameter, changeable at run time). For every colour frame it acts on
+Loads a bc/dql/ursfo checkpoint; greedy by default, exploring while a trainer sets
+``epsilon`` (a uniformly random pixel with that probability) and ``temperature`` (> 0: a
+pixel drawn from softmax(Q / temperature), Boltzmann), ROS parameters changeable at run time. For every colour frame it acts on
 it publishes the Q map as a colour image (``policy/q_map``, rgb8, same stamp and frame
 as the observation; view it in rqt_image_view or Foxglove). A checkpoint path published
 on ``policy/weights`` (latched) replaces the weights without a restart.
@@ -22,12 +23,13 @@ from pickcell.conversions import image_msg
 from pickcell.params import Param, ParameterError, load_checkpoint_param
 from pickcell.qos import LATCHED
 from pickcell_core.learning.device import DEVICES, resolve_device
-from pickcell_core.learning.policy import QMapPolicy, greedy_pixel, random_pixel
+from pickcell_core.learning.policy import QMapPolicy, choose_pixel
 
 PARAMS = (
     OBS_SIZE,
     Param("checkpoint", "", "Path of the bc/dql/ursfo .safetensors checkpoint to act with"),
     Param("epsilon", 0.0, "Probability of a uniformly random pixel instead of the arg-max (0: greedy)", 0.0, 1.0),
+    Param("temperature", 0.0, "Boltzmann exploration: draw from softmax(Q / temperature) (0: arg-max)", 0.0, 1e6),
     Param("seed", 0, "Seeds the exploration", 0, 2**31 - 1),
     Param("device", "cpu", "Where the network runs (auto: CUDA when present)", choices=DEVICES),
     Param("frame_id", "camera_color_optical_frame", "Frame of the Q-map image (the observation's)"),
@@ -49,7 +51,7 @@ class PolicyNode(ActorNode):
         p = self.params
         self.device = resolve_device(p["device"])
         self.policy = self.load(p["checkpoint"])
-        self.epsilon, self.rng = p["epsilon"], np.random.default_rng(p["seed"])
+        self.epsilon, self.temperature, self.rng = p["epsilon"], p["temperature"], np.random.default_rng(p["seed"])
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.q_map_pub = self.create_publisher(Image, "policy/q_map", qos_profile_sensor_data)
         self.create_subscription(String, "policy/weights", self.on_weights, LATCHED)
@@ -65,7 +67,11 @@ class PolicyNode(ActorNode):
         for param in params:
             if param.name == "epsilon":
                 self.epsilon = param.value
-            elif param.name != "seed":
+            elif param.name == "temperature":
+                self.temperature = param.value
+            elif param.name == "seed":
+                self.rng = np.random.default_rng(param.value)
+            else:
                 return SetParametersResult(successful=False, reason=f"'{param.name}' is fixed at start-up")
         return SetParametersResult(successful=True)
 
@@ -82,9 +88,7 @@ class PolicyNode(ActorNode):
         header = Header(frame_id=self.params["frame_id"])
         header.stamp.sec, header.stamp.nanosec = stamp
         self.q_map_pub.publish(image_msg(heat_image(q), "rgb8", header))
-        if self.epsilon > 0.0 and self.rng.random() < self.epsilon:
-            return random_pixel(q.shape, self.rng)
-        return greedy_pixel(q)
+        return choose_pixel(q, self.epsilon, self.temperature, self.rng)
 
 
 def main() -> None:

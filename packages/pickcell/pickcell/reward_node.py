@@ -15,8 +15,8 @@ from rclpy.node import Node
 
 from pickcell import runtime
 from pickcell.params import Param, declare_all
-from pickcell_core.learning.style import style_reward
-from pickcell_core.sim.cell import task_reward
+from pickcell_core.learning.style import shaped_reward, style_reward
+from pickcell_core.task import task_reward
 from pickcell_interfaces.msg import PickResult
 from pickcell_interfaces.srv import ComputeReward, ScoreTransitions
 
@@ -54,7 +54,7 @@ class RewardNode(Node):
     def on_request(self, request: ComputeReward.Request, response: ComputeReward.Response) -> ComputeReward.Response:
         response.task_reward = task_reward(request.result.outcome == PickResult.SUCCESS, request.result.accuracy_error_m)
         response.style_reward = self.style(request) if self.use_discriminator else 0.0
-        response.total_reward = self.lambda1 * response.task_reward + self.lambda2 * response.style_reward
+        response.total_reward = shaped_reward(response.task_reward, response.style_reward, self.lambda1, self.lambda2)
         return response
 
     def style(self, request: ComputeReward.Request) -> float:

@@ -32,15 +32,17 @@ from std_msgs.msg import Header, String
 from tqdm import tqdm
 
 from pickcell import runtime
-from pickcell.conversions import image_array, image_msg
+from pickcell.conversions import OUTCOME_NAMES, image_array, image_msg
 from pickcell.params import Param, ParameterError, declare_all
 from pickcell.qos import LATCHED, RESULTS
 from pickcell_core.learning import checkpoint
 from pickcell_core.learning.device import DEVICES, resolve_device, seed_everything
+from pickcell_core.learning.dql import CRITICS, EXPLORATIONS, LOSSES
 from pickcell_core.learning.evaluate import EVAL_FIRST_SEED
 from pickcell_core.learning.schedules import LAMBDA2_SCHEDULES
 from pickcell_core.learning.train import RLRun, make_rl_learner
 from pickcell_core.sim import constants as C
+from pickcell_core.task import FAILURE_RULES, episode_end
 from pickcell_interfaces.msg import EpisodeEvent, PickResult
 from pickcell_interfaces.srv import ComputeReward, ResetScene
 
@@ -64,6 +66,12 @@ PARAMS = (
     Param("replay_size", 200_000, "Transitions kept in replay", 1, 10**8),
     Param("seed_steps", 100, "Uniformly random picks before the first update", 0, 10**9),
     Param("update_every", 2, "Environment steps per update", 1, 10**6),
+    Param("failure", "discard", "Failure rule of the cells (their executors' parameter), kept in the checkpoints", choices=FAILURE_RULES),
+    Param("critic", "clipped_double_q", "clipped_double_q (public code) or double_dqn (van Hasselt)", choices=CRITICS),
+    Param("exploration", "boltzmann", "boltzmann (softmax of Q / temperature) or epsilon (-greedy)", choices=EXPLORATIONS),
+    Param("temperature", 1.0, "boltzmann: temperature", 1e-6, 1e6),
+    Param("loss", "mse", "TD loss", choices=LOSSES),
+    Param("cut_unchanged", False, "No bootstrap through a step that left the image unchanged"),
     Param("epsilon_start", 1.0, "Epsilon-greedy after the seed steps ...", 0.0, 1.0),
     Param("epsilon_end", 0.05, "... falling linearly to this", 0.0, 1.0),
     Param("epsilon_decay_steps", 20_000, "over this many environment steps", 0, 10**9),
@@ -151,6 +159,7 @@ class TrainerNode(Node):
         return {
             "obs_size": p["obs_size"],
             "mode": p["mode"],
+            "failure": p["failure"],
             "seeds_used": list(range(p["first_seed"], p["first_seed"] + self.next_episode)),
         }
 
@@ -168,11 +177,11 @@ class TrainerNode(Node):
         return tensors, meta | {"obs_size": self.p["obs_size"]}
 
     def send_schedules(self) -> None:
-        """Epsilon to the policy nodes, lambda2 to the reward nodes, when they change."""
-        eps = round(self.learner.epsilon(), 3)
+        """Epsilon and temperature to the policy nodes, lambda2 to the reward nodes, when they change."""
+        eps = (round(self.learner.epsilon(), 3), float(self.learner.temperature()))
         if eps != self.sent_epsilon and all(c.services_are_ready() for c in self.policy_params):
             for client in self.policy_params:
-                client.set_parameters([Parameter("epsilon", value=float(eps))])
+                client.set_parameters([Parameter("epsilon", value=float(eps[0])), Parameter("temperature", value=eps[1])])
             self.sent_epsilon = eps
         if self.p["algorithm"] == "ursfo":
             lam = round(self.learner.lambda2(), 3)
@@ -259,10 +268,12 @@ class TrainerNode(Node):
             if not cell.started:
                 self.run.start_episode(s, c)
                 cell.started = True
-            self.run.step((result.row, result.col), result.task_reward, s_next, result.done, c)
+            terminated, truncated = episode_end(result.step + 1, result.parcels_left)
+            outcome = OUTCOME_NAMES.get(result.outcome, "unknown")
+            self.run.step((result.row, result.col), result.task_reward, s_next, terminated, truncated, outcome, c)
             self.bar.update()
             cell.picked += result.outcome == PickResult.SUCCESS
-            if result.done:
+            if terminated or truncated:
                 cell.started = False
                 self.run.end_episode(cell.picked, cell.seed, c)
                 self.bar.set_postfix(picked=cell.picked, eps=f"{self.learner.epsilon():.2f}")

@@ -1,8 +1,11 @@
-"""The learned pick policy: a Q-map network and how it chooses a pixel.
+"""The learned pick policy: Q-map network(s) and how they choose a pixel.
 
 Shared by every algorithm (BC's logits and DQL's Q values are both one value per
-pixel) and by the `policy` node: greedy = the arg-max pixel; exploring = epsilon-greedy
-(with probability epsilon a uniformly random pixel, else the arg-max).
+pixel) and by the `policy` node. A policy holds one network (BC, Double DQN) or two (the
+clipped double-Q critics: the value of a pixel is the smaller of the two). Greedy = the
+arg-max pixel; exploring = with probability epsilon a uniformly random pixel, else, at a
+temperature T > 0, a pixel drawn from softmax(Q / T) (Boltzmann, as the paper's public
+code explores), else the arg-max (epsilon-greedy).
 """
 
 from __future__ import annotations
@@ -19,39 +22,66 @@ ALGORITHMS = ("bc", "dql", "ursfo")
 
 
 class QMapPolicy:
-    """A Q-map network on a device, acting on uint8 RGB observations."""
+    """Q-map network(s) on a device, acting on uint8 RGB observations."""
 
-    def __init__(self, net: QMapNet, device: torch.device) -> None:
-        self.net, self.device = net.to(device), device
+    def __init__(self, net: QMapNet, device: torch.device, second: QMapNet | None = None) -> None:
+        self.nets = [net.to(device)] + ([] if second is None else [second.to(device)])
+        self.device = device
+
+    @property
+    def net(self) -> QMapNet:
+        """The first (or only) network."""
+        return self.nets[0]
 
     @classmethod
     def from_checkpoint(cls, path: Path, device: torch.device, width: float | None = None) -> QMapPolicy:
         """The policy of a bc/dql/ursfo checkpoint (its ``qnet.`` tensors)."""
         tensors, meta = checkpoint.load(path, device)
         shape = meta.get("network", {})
-        net = QMapNet(shape.get("width", 1.0) if width is None else width, shape.get("in_channels", 3))
-        checkpoint.check_compatible(meta, ALGORITHMS, net.shape())
-        net.load_state_dict({k[len("qnet.") :]: v for k, v in tensors.items() if k.startswith("qnet.")})
-        policy = cls(net, device)
+        nets = []
+        for prefix in ("qnet.", "qnet2."):
+            state = {k[len(prefix) :]: v for k, v in tensors.items() if k.startswith(prefix)}
+            if state:
+                net = QMapNet(shape.get("width", 1.0) if width is None else width, shape.get("in_channels", 3))
+                checkpoint.check_compatible(meta, ALGORITHMS, net.shape())
+                net.load_state_dict(state)
+                nets.append(net)
+        if not nets:
+            raise checkpoint.CheckpointMismatchError(f"{path} holds no Q network (no qnet. tensors)")
+        policy = cls(*nets[:1], device, *nets[1:])
         policy.meta = meta
         return policy
 
     def q_values(self, obs: np.ndarray) -> np.ndarray:
-        """(H, W) values of one (H, W, 3) uint8 observation."""
-        self.net.eval()
+        """(H, W) values of one (H, W, 3) uint8 observation (the smaller of two critics')."""
+        x = to_input(torch.as_tensor(obs, device=self.device).unsqueeze(0))
         with torch.no_grad():
-            q = self.net(to_input(torch.as_tensor(obs, device=self.device).unsqueeze(0)))[0]
-        self.net.train()
+            q = torch.stack([net(x)[0] for net in self.nets]).amin(0)
         return q.float().cpu().numpy()
 
-    def act(self, obs: np.ndarray, epsilon: float = 0.0, rng: np.random.Generator | None = None) -> tuple[int, int]:
-        """The pick pixel (row, col): arg-max, or with probability ``epsilon`` a random one."""
-        if epsilon > 0.0:
-            if rng is None:
-                raise ValueError("an exploring act needs a random generator")
-            if rng.random() < epsilon:
-                return random_pixel(obs.shape[:2], rng)
-        return greedy_pixel(self.q_values(obs))
+    def act(
+        self, obs: np.ndarray, epsilon: float = 0.0, rng: np.random.Generator | None = None, temperature: float = 0.0
+    ) -> tuple[int, int]:
+        """The pick pixel (row, col): see ``choose_pixel``; greedy by default."""
+        if (epsilon > 0.0 or temperature > 0.0) and rng is None:
+            raise ValueError("an exploring act needs a random generator")
+        if epsilon > 0.0 and rng.random() < epsilon:
+            return random_pixel(obs.shape[:2], rng)
+        return choose_pixel(self.q_values(obs), 0.0, temperature, rng)
+
+
+def choose_pixel(q: np.ndarray, epsilon: float, temperature: float, rng: np.random.Generator | None) -> tuple[int, int]:
+    """A pixel of the (H, W) map ``q``: with probability ``epsilon`` uniformly random, else
+    drawn from softmax(q / temperature) if ``temperature`` > 0, else the arg-max."""
+    if epsilon > 0.0 and rng.random() < epsilon:
+        return random_pixel(q.shape, rng)
+    if temperature > 0.0:
+        logits = q.astype(np.float64).ravel() / temperature
+        p = np.exp(logits - logits.max())
+        index = int(rng.choice(p.size, p=p / p.sum()))
+        row, col = np.unravel_index(index, q.shape)
+        return int(row), int(col)
+    return greedy_pixel(q)
 
 
 def random_pixel(shape: tuple[int, int], rng: np.random.Generator) -> tuple[int, int]:

@@ -6,7 +6,10 @@ numbers, not two images: an episode of 42 attempts stores 43 frames. A rendered
 transitions at about 1.2 GB (bench/bench_learning.py measures it). The oldest transitions
 go first when full, and a frame goes once no transition refers to it. The task reward f is
 stored; a shaped reward is computed from it per sampled minibatch. Several cells can
-feed one buffer at once: each is a ``stream`` with its own current observation.
+feed one buffer at once: each is a ``stream`` with its own current observation. An
+episode ends with a step that either terminated it (the wall is empty: no bootstrap
+beyond, stored) or truncated it (the attempt budget: the next observation still has a
+value, so nothing is stored but the end of the frame chain).
 """
 
 from __future__ import annotations
@@ -28,11 +31,11 @@ class Batch:
     action: np.ndarray  # (B, 2) int64 pixel (row, col)
     reward: np.ndarray  # (B,) float32 task reward f
     next_obs: np.ndarray  # (B, H, W, 3) uint8
-    done: np.ndarray  # (B,) float32, 1 where the episode ended with the step
+    terminated: np.ndarray  # (B,) bool, True where the step emptied the wall (no bootstrap)
 
 
 class ReplayBuffer:
-    """A ring buffer of (s, a, f, s', done) over a store of compressed frames."""
+    """A ring buffer of (s, a, f, s', terminated) over a store of compressed frames."""
 
     def __init__(self, capacity: int, frame_shape: tuple[int, int, int], seed: int = 0) -> None:
         if capacity < 1:
@@ -46,7 +49,7 @@ class ReplayBuffer:
         self.next_ids = np.zeros(self.capacity, np.int64)
         self.actions = np.zeros((self.capacity, 2), np.int64)
         self.rewards = np.zeros(self.capacity, np.float32)
-        self.dones = np.zeros(self.capacity, np.float32)
+        self.terminated = np.zeros(self.capacity, bool)
         self.added = 0  # transitions ever added
         self.rng = np.random.default_rng(seed)
 
@@ -69,10 +72,13 @@ class ReplayBuffer:
         """The first observation of an episode of ``stream``: s of its first transition."""
         self.current[stream] = self._store(frame)
 
-    def add(self, action: tuple[int, int], reward: float, next_frame: np.ndarray, done: bool, stream: int = 0) -> None:
-        """The step from the current observation of ``stream``: a, f, s' and whether the episode ended."""
+    def add(
+        self, action: tuple[int, int], reward: float, next_frame: np.ndarray, terminated: bool, truncated: bool = False, stream: int = 0
+    ) -> None:
+        """The step from the current observation of ``stream``: a, f, s', and whether the
+        episode terminated or was truncated with it (either ends the stream's episode)."""
         if stream not in self.current:
-            raise RuntimeError("start_episode(frame) before adding transitions (and after a done one)")
+            raise RuntimeError("start_episode(frame) before adding transitions (and after an episode's last one)")
         current = self.current[stream]
         slot = self.added % self.capacity
         if self.added >= self.capacity:  # evict the oldest transition and frames only it used
@@ -80,9 +86,9 @@ class ReplayBuffer:
         nxt = self._store(next_frame)
         self.obs_ids[slot], self.next_ids[slot] = current, nxt
         self.actions[slot] = action
-        self.rewards[slot], self.dones[slot] = reward, float(done)
+        self.rewards[slot], self.terminated[slot] = reward, bool(terminated)
         self.added += 1
-        if done:
+        if terminated or truncated:
             del self.current[stream]
         else:
             self.current[stream] = nxt
@@ -103,11 +109,11 @@ class ReplayBuffer:
             action=self.actions[idx],
             reward=self.rewards[idx],
             next_obs=self._load(self.next_ids[idx]),
-            done=self.dones[idx],
+            terminated=self.terminated[idx],
         )
 
     def nbytes(self) -> int:
         """Bytes held: the compressed frames as Python objects, their dict, the index arrays."""
         frames = sum(sys.getsizeof(b) for b in self.frames.values()) + sys.getsizeof(self.frames)
-        arrays = sum(a.nbytes for a in (self.obs_ids, self.next_ids, self.actions, self.rewards, self.dones))
+        arrays = sum(a.nbytes for a in (self.obs_ids, self.next_ids, self.actions, self.rewards, self.terminated))
         return frames + arrays

@@ -10,6 +10,7 @@ Training episodes take seeds first_seed, first_seed + 1, ... (below the evaluati
 from __future__ import annotations
 
 import json
+from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
 
@@ -23,6 +24,7 @@ from pickcell_core.learning.evaluate import EVAL_FIRST_SEED, evaluate
 from pickcell_core.learning.replay import ReplayBuffer
 from pickcell_core.learning.runlog import RunLog
 from pickcell_core.sim.cell import PickingCell
+from pickcell_core.task import DEFAULT_FAILURE
 
 LOG_EVERY = 10
 
@@ -61,12 +63,12 @@ def train_bc(
 
 
 def make_rl_learner(algorithm: str, options: dict, obs_size: int, device, expert_obs: Path | None = None):
-    """A DoubleDQN (dql) or URSfO (ursfo, with the expert pairs of the bags in ``expert_obs``)
+    """A DQL (dql) or URSfO (ursfo, with the expert pairs of the bags in ``expert_obs``)
     from config ``options`` (DQLConfig / URSfOConfig fields; others are ignored)."""
     from dataclasses import fields
 
     from pickcell_core.data.demos import expert_observations, expert_pairs
-    from pickcell_core.learning.double_dqn import DoubleDQN, DQLConfig
+    from pickcell_core.learning.dql import DQL, DQLConfig
     from pickcell_core.learning.ursfo import URSfO, URSfOConfig
 
     if algorithm not in ("dql", "ursfo"):
@@ -76,7 +78,7 @@ def make_rl_learner(algorithm: str, options: dict, obs_size: int, device, expert
     if algorithm == "dql":
         if expert_obs is not None:
             raise ValueError("expert observations are for ursfo; dql learns from the task reward only")
-        return DoubleDQN(cfg, device)
+        return DQL(cfg, device)
     if expert_obs is None:
         raise ValueError("ursfo needs expert observations: a folder of expert episode bags")
     obs, nxt = expert_pairs(expert_observations(expert_obs))
@@ -85,6 +87,27 @@ def make_rl_learner(algorithm: str, options: dict, obs_size: int, device, expert
     learner = URSfO(cfg, obs_size, device)
     learner.set_expert(obs, nxt)
     return learner
+
+
+class EpisodeStats:
+    """One episode's diagnostics: return, outcome mix, misses followed by the same pixel."""
+
+    def __init__(self) -> None:
+        self.ret, self.outcomes, self.after_miss, self.same_after_miss = 0.0, Counter(), 0, 0
+        self.last: tuple[tuple[int, int], str] | None = None  # (pixel, outcome) of the last step
+
+    def add(self, pixel: tuple[int, int], reward: float, outcome: str) -> None:
+        self.ret += reward
+        self.outcomes[outcome] += 1
+        if self.last is not None and self.last[1] != "success":
+            self.after_miss += 1
+            self.same_after_miss += tuple(pixel) == self.last[0]
+        self.last = (tuple(pixel), outcome)
+
+    def metrics(self) -> dict[str, float]:
+        attempts = max(1, sum(self.outcomes.values()))
+        mix = {f"share_{o}": n / attempts for o, n in sorted(self.outcomes.items())}
+        return {"return": self.ret, "attempts": attempts, "same_pixel_after_miss": self.same_after_miss / max(1, self.after_miss)} | mix
 
 
 class RLRun:
@@ -100,29 +123,40 @@ class RLRun:
         self.episodes = int(resumed.get("episodes", 0))  # episodes finished, over every cell
         self.replay = ReplayBuffer(learner.cfg.replay_size, (obs_size, obs_size, 3), seed=learner.cfg.seed + self.episodes)
         self.warm_up = max(learner.cfg.batch_size, learner.cfg.seed_steps)
-        self.returns: dict[int, float] = {}  # stream -> return of its episode so far
+        self.stats: dict[int, EpisodeStats] = {}  # stream -> its episode so far
         self.last_checkpoint: Path | None = None
 
     def start_episode(self, frame: np.ndarray, stream: int = 0) -> None:
         """The first observation of an episode of ``stream`` (a cell)."""
         self.replay.start_episode(frame, stream)
-        self.returns[stream] = 0.0
+        self.stats[stream] = EpisodeStats()
 
-    def step(self, pixel: tuple[int, int], reward: float, next_frame: np.ndarray, done: bool, stream: int = 0) -> Path | None:
-        """One environment step: replay, update if due, checkpoint if due (its path)."""
+    def step(
+        self,
+        pixel: tuple[int, int],
+        reward: float,
+        next_frame: np.ndarray,
+        terminated: bool,
+        truncated: bool,
+        outcome: str,
+        stream: int = 0,
+    ) -> Path | None:
+        """One environment step (``outcome``: how the attempt ended, an Outcome value):
+        replay, update if due, checkpoint if due (its path)."""
         learner = self.learner
         learner.step += 1
-        self.replay.add(pixel, reward, next_frame, done, stream)
-        self.returns[stream] = self.returns.get(stream, 0.0) + reward
+        self.replay.add(pixel, reward, next_frame, terminated, truncated, stream)
+        self.stats.setdefault(stream, EpisodeStats()).add(pixel, reward, outcome)
         if learner.update_due() and len(self.replay) >= self.warm_up:
             metrics = learner.learn(self.replay)
             if learner.step % LOG_EVERY == 0:
-                self.log.log(learner.step, "train", metrics | {"epsilon": learner.epsilon()})
+                self.log.log(learner.step, "train", metrics | {"epsilon": learner.epsilon(), "temperature": learner.temperature()})
         return self.save() if learner.step % self.checkpoint_every == 0 else None
 
     def end_episode(self, picked: int, seed: int, stream: int = 0) -> None:
-        """Log a finished training episode."""
-        self.log.log(self.learner.step, "episode", {"picked": picked, "return": self.returns.pop(stream, 0.0), "seed": seed})
+        """Log a finished training episode with its diagnostics."""
+        stats = self.stats.pop(stream, EpisodeStats())
+        self.log.log(self.learner.step, "episode", {"picked": picked, "seed": seed} | stats.metrics())
         self.episodes += 1
 
     def save(self) -> Path:
@@ -151,21 +185,27 @@ def train_rl(
     eval_scenes: int = 1,
     on_eval: Callable[[int, dict], None] | None = None,
     progress: bool = True,
+    failure: str = DEFAULT_FAILURE,
 ) -> Path:
-    """DQL or URSfO (``learner``: DoubleDQN or URSfO) for ``steps`` environment steps on an
-    in-process cell; evaluates greedily on ``eval_scenes`` fixed unseen scenes every
-    ``eval_every`` steps."""
+    """DQL or URSfO (``learner``: DQL or URSfO) for ``steps`` environment steps on an
+    in-process cell under the failure rule ``failure``; evaluates greedily on ``eval_scenes``
+    fixed unseen scenes every ``eval_every`` steps."""
     cell = PickingCell(obs_size)
     run = RLRun(
         learner,
         out_dir,
         checkpoint_every,
         obs_size,
-        lambda: {"obs_size": obs_size, "mode": mode, "seeds_used": list(range(first_seed, first_seed + run.episodes + 1))},
+        lambda: {
+            "obs_size": obs_size,
+            "mode": mode,
+            "failure": failure,
+            "seeds_used": list(range(first_seed, first_seed + run.episodes + 1)),
+        },
     )
 
     def start_episode() -> None:
-        cell.reset(first_seed + run.episodes, mode)
+        cell.reset(first_seed + run.episodes, mode, failure=failure)
         run.start_episode(cell.frame.rgb)
 
     try:
@@ -173,17 +213,17 @@ def train_rl(
         with tqdm(total=steps, initial=learner.step, unit="step", desc=learner.algorithm, disable=not progress) as bar:
             while learner.step < steps:
                 attempt = cell.pick(learner.act(cell.frame.rgb))
-                run.step(attempt.pixel, attempt.reward, cell.frame.rgb, cell.done)
+                run.step(attempt.pixel, attempt.reward, cell.frame.rgb, cell.terminated, cell.truncated, attempt.result.outcome.value)
                 if cell.done:
                     run.end_episode(cell.episode.picked, first_seed + run.episodes)
-                    bar.set_postfix(picked=cell.episode.picked, eps=f"{learner.epsilon():.2f}")
+                    bar.set_postfix(picked=cell.episode.picked)
                     start_episode()
                 if eval_every and learner.step % eval_every == 0:
-                    result = evaluate(lambda obs: learner.policy.act(obs), eval_scenes, EVAL_FIRST_SEED, mode, obs_size)
+                    result = evaluate(lambda obs: learner.policy.act(obs), eval_scenes, EVAL_FIRST_SEED, mode, obs_size, failure=failure)
                     run.log.log(
                         learner.step,
                         "eval",
-                        {"picked_per_scene": result["picked"] / eval_scenes, "percent_picked": result["percent_picked"]},
+                        {key: result[key] for key in ("picked_per_scene", "return_per_scene", "percent_picked")},
                     )
                     if on_eval:
                         on_eval(learner.step, result)

@@ -1,13 +1,13 @@
-"""URSfO: Double DQN on the task reward plus an adversarial style reward learned from
+"""URSfO: deep Q-learning (dql.py) on the task reward plus an adversarial style reward learned from
 expert observations only (paper Table 3).
 
 The discriminator D(s, s') scores a transition as a pair of frames. It is trained as an
 LSGAN: expert pairs (consecutive frames of a recorded expert episode; the expert's
 actions are never read) towards +1, the agent's pairs from replay towards -1, with a
-gradient penalty on the expert pairs (the gradient of D at the real input pair (s, s'),
-both frames):
+zero-centred gradient penalty on the expert pairs (Mescheder's R1; the gradient of D at the
+real input pair (s, s'), both frames), as the paper writes it:
 
-    L_D = E_expert[(D - 1)^2] + E_agent[(D + 1)^2] + w_gp * E_expert[(||grad_(s,s') D|| - 1)^2]
+    L_D = 1/2 E_expert[(D - 1)^2] + 1/2 E_agent[(D + 1)^2] + w_gp / 2 * E_expert[||grad_(s,s') D||^2]
 
 Each sampled minibatch gets its reward with the current D:
 
@@ -25,11 +25,11 @@ import torch
 from torch import nn
 
 from pickcell_core.learning import checkpoint
-from pickcell_core.learning.double_dqn import DoubleDQN, DQLConfig
+from pickcell_core.learning.dql import DQL, DQLConfig
 from pickcell_core.learning.qmap import to_input
 from pickcell_core.learning.replay import Batch, ReplayBuffer
 from pickcell_core.learning.schedules import LAMBDA2_SCHEDULES, lambda2
-from pickcell_core.learning.style import style_reward
+from pickcell_core.learning.style import shaped_reward, style_reward
 
 FEATURE_DIM = 100
 HIDDEN = 1024
@@ -38,7 +38,7 @@ CONV_CHANNELS = 32
 
 @dataclass
 class URSfOConfig(DQLConfig):
-    """Double DQN + the adversarial style reward from expert observations."""
+    """Deep Q-learning + the adversarial style reward from expert observations."""
 
     d_lr: float = 4e-4  # Adam learning rate of the discriminator
     gp_weight: float = 10.0  # gradient penalty weight on expert pairs
@@ -104,28 +104,27 @@ def score(disc: Discriminator, obs: np.ndarray, next_obs: np.ndarray) -> np.ndar
 
 
 def lsgan_loss(d_expert: torch.Tensor, d_agent: torch.Tensor) -> torch.Tensor:
-    """Least-squares GAN loss: expert scores to +1, agent scores to -1."""
-    return (d_expert - 1.0).pow(2).mean() + (d_agent + 1.0).pow(2).mean()
+    """Least-squares GAN loss: 1/2 E[(D_expert - 1)^2] + 1/2 E[(D_agent + 1)^2]."""
+    return 0.5 * (d_expert - 1.0).pow(2).mean() + 0.5 * (d_agent + 1.0).pow(2).mean()
 
 
 def gradient_penalty(d: Discriminator, x: torch.Tensor, next_x: torch.Tensor) -> torch.Tensor:
-    """E[(||grad D(s, s')|| - 1)^2] at the given (expert) pairs, the gradient taken with
-    respect to both frames of the pair."""
+    """1/2 E[||grad D(s, s')||^2] at the given (expert) pairs, the gradient taken with respect
+    to both frames of the pair (zero-centred: D is pushed to be flat at the expert's data)."""
     x, next_x = x.detach().requires_grad_(True), next_x.detach().requires_grad_(True)
     grads = torch.autograd.grad(d(x, next_x).sum(), (x, next_x), create_graph=True)
-    norm = torch.cat([g.flatten(1) for g in grads], dim=1).norm(dim=1)
-    return (norm - 1.0).pow(2).mean()
+    return 0.5 * torch.cat([g.flatten(1) for g in grads], dim=1).pow(2).sum(1).mean()
 
 
 class URSfO:
-    """The URSfO learner: a Double DQN and a discriminator trained side by side."""
+    """The URSfO learner: a DQL learner and a discriminator trained side by side."""
 
     algorithm = "ursfo"
 
     def __init__(self, cfg: URSfOConfig, obs_size: int, device: torch.device) -> None:
         cfg.validate()
         self.cfg, self.device = cfg, device
-        self.dqn = DoubleDQN(cfg, device)
+        self.dqn = DQL(cfg, device)
         self.dqn.algorithm = self.algorithm
         self.disc = Discriminator(obs_size).to(device)
         self.d_optim = torch.optim.Adam(self.disc.parameters(), lr=cfg.d_lr)
@@ -157,6 +156,9 @@ class URSfO:
     def epsilon(self) -> float:
         return self.dqn.epsilon()
 
+    def temperature(self) -> float:
+        return self.dqn.temperature()
+
     def update_due(self) -> bool:
         return self.dqn.update_due()
 
@@ -174,11 +176,11 @@ class URSfO:
     def shaped_reward(self, batch: Batch) -> tuple[np.ndarray, np.ndarray]:
         """(r_tot, style term) of a minibatch with the current discriminator."""
         style = style_reward(score(self.disc, batch.obs, batch.next_obs))
-        return self.cfg.lambda1 * batch.reward + self.lambda2() * style, style
+        return shaped_reward(batch.reward, style, self.cfg.lambda1, self.lambda2()), style
 
     def update(self, batch: Batch, expert_obs: np.ndarray, expert_next: np.ndarray) -> dict[str, float]:
         """One discriminator step (expert pairs vs the batch's agent pairs), then one
-        Double-DQN step on the batch with r_tot from the updated discriminator."""
+        DQL step on the batch with r_tot from the updated discriminator."""
         ex, ex_next = self._x(expert_obs), self._x(expert_next)
         d_expert, d_agent = self.disc(ex, ex_next), self.disc(self._x(batch.obs), self._x(batch.next_obs))
         gan = lsgan_loss(d_expert, d_agent)
