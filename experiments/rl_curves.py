@@ -1,46 +1,108 @@
-"""Paper Fig. 3/4 at CPU scale: DQL vs DQL + URSfO v1 vs v2, same seeds.
+"""Paper Fig. 3/4 at CPU scale: DQL and DQL + URSfO (v1, v2) as the paper trains them, the
+`--preset cpu` learners, and a random policy, under the failure rule ``discard``.
 
-Each variant trains in-process (`train_rl`, the same loop as `pickcell train --in-process`)
-from the same seed on the same training episodes, and every --eval-every environment
-steps (paper: 126, i.e. 3 episodes) picks greedily through one fixed unseen scene; the
-parcels picked there are the curve. The reduced configuration (the defaults here) is
-64x64 observations, the ResNet43-8s at width 0.25, 6000 steps, replay 2x10^4, epsilon
-1 -> 0.05 over the first half, lambda2 over 90 % of the run; everything else is Table 3.
-The paper's configuration is the same command with --obs-size 160 --width 1 --steps
-200000 --replay 200000 --epsilon-decay 20000 --lambda2-horizon 180000 (a GPU's work).
-For reference the table has a uniformly random pixel policy on the same scene, and, per
-run, the newest checkpoint's greedy episode there (outcomes, and how often a miss is
-followed by the same pixel). URSfO's expert observations are recorded at the run's
---obs-size when missing. Writes experiments/results/rl_curves.{json,md,png}.
+Every run trains in-process (`train_rl`, the loop of `pickcell train --in-process`) on
+training scenes 10000·seed + i; every --eval-every environment steps (paper: 126, i.e. 3
+episodes) it picks greedily through one fixed unseen scene (seed 1 000 000): the curve. At
+the end its newest checkpoint picks greedily through --scenes unseen scenes (seeds
+1 000 000 ...): the number reported, parcels and return Σf (what the paper's Fig. 3 plots).
 
-    .venv/bin/python experiments/rl_curves.py [--steps 6000] [--variants dql ursfo_v1 ursfo_v2] [--seeds 0 1 2]
+Variants (VARIANTS below): ``*_paper`` are the paper's learner (clipped double-Q critics,
+Boltzmann exploration, gamma 0.99, lr 1e-4, an update every 2 steps: Table 3 and its public
+code) at CPU scale (64 px, width 0.25, replay 2x10^4, 6000 steps, lambda2 over 90 % of the
+run); ``*_cpu`` are `--preset cpu`; ``dql_cpu_keep`` is the preset under the ``keep`` rule;
+the others are the ablations that chose the preset. A random pixel policy runs on the same
+scenes. Each (variant, seed) is its own process and folder (runs/rl_curves/<variant>/
+seed<k>/: checkpoints, metrics.jsonl, TensorBoard, result.json), so runs go on in parallel
+(--jobs), resume from their checkpoints when started again and carry over across sessions.
+URSfO's expert observations are recorded at 64 px when missing. Writes
+experiments/results/rl_curves.{json,md,png}.
+
+    .venv/bin/python experiments/rl_curves.py [--variants dql_cpu ...] [--seeds 0 1 2] [--jobs 2]
+    .venv/bin/python experiments/rl_curves.py --report
 """
 
 from __future__ import annotations
 
 import argparse
-import itertools
 import json
+import os
 import statistics
 import subprocess
 import sys
-from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
-import torch
-
-from pickcell_core.episode import run_episode
-from pickcell_core.learning import checkpoint
-from pickcell_core.learning.device import resolve_device, seed_everything
-from pickcell_core.learning.evaluate import EVAL_FIRST_SEED
-from pickcell_core.learning.policy import QMapPolicy, random_pixel
-from pickcell_core.learning.train import make_rl_learner, train_rl
-from pickcell_core.sim.cell import PickingCell
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "experiments" / "results"
-VARIANTS = {"dql": ("dql", None), "ursfo_v1": ("ursfo", "v1"), "ursfo_v2": ("ursfo", "v2")}
+RUNS = ROOT / "runs" / "rl_curves"
+STEPS, OBS_SIZE_PX, WIDTH, REPLAY, EVAL_EVERY, SCENES, MODE = 6000, 64, 0.25, 20_000, 126, 10, "side"
+SCALE = {"obs_size": OBS_SIZE_PX, "width": WIDTH, "replay_size": REPLAY, "lambda2_horizon_steps": int(0.9 * STEPS)}
+PAPER = {"gamma": 0.99, "lr": 1e-4, "update_every": 2, "critic": "clipped_double_q", "exploration": "boltzmann"}
+# variant -> (algorithm, failure rule, preset or None, options over the preset / the paper's learner)
+VARIANTS: dict[str, tuple[str, str, str | None, dict]] = {
+    "dql_paper": ("dql", "discard", None, PAPER),
+    "ursfo_v1_paper": ("ursfo", "discard", None, PAPER | {"lambda2_schedule": "v1"}),
+    "ursfo_v2_paper": ("ursfo", "discard", None, PAPER | {"lambda2_schedule": "v2"}),
+    "dql_cpu": ("dql", "discard", "cpu", {}),
+    "ursfo_cpu": ("ursfo", "discard", "cpu", {"lambda2_schedule": "v1"}),
+    "dql_cpu_keep": ("dql", "keep", "cpu", {}),
+    # ablations of the preset, one change each
+    "dql_cpu_cdq_boltzmann": ("dql", "discard", "cpu", {"critic": "clipped_double_q", "exploration": "boltzmann"}),
+    "dql_cpu_gamma099": ("dql", "discard", "cpu", {"gamma": 0.99}),
+}
+
+
+def run_dir(variant: str, seed: int) -> Path:
+    return RUNS / variant / f"seed{seed}"
+
+
+def options(variant: str, seed: int) -> dict:
+    """The learner's options of a variant (preset, then the variant's own), the CPU scale."""
+    from pickcell_core.learning.presets import preset
+
+    _, _, name, own = VARIANTS[variant]
+    base = SCALE | (preset(name) if name else {})
+    return base | own | {"seed": seed}
+
+
+def train_one(variant: str, seed: int) -> None:
+    """Train (or resume) one run, evaluate its newest checkpoint on the scenes, write result.json."""
+    import torch
+
+    from pickcell_core.learning import checkpoint
+    from pickcell_core.learning.device import seed_everything
+    from pickcell_core.learning.evaluate import EVAL_FIRST_SEED, evaluate
+    from pickcell_core.learning.policy import QMapPolicy
+    from pickcell_core.learning.train import make_rl_learner, train_rl
+
+    algorithm, failure, _, _ = VARIANTS[variant]
+    opts = options(variant, seed)
+    obs_size = opts.pop("obs_size")
+    folder = run_dir(variant, seed)
+    result_path = folder / "result.json"
+    result = json.loads(result_path.read_text()) if result_path.exists() else {"curve": []}
+    result |= {"variant": variant, "seed": seed, "algorithm": algorithm, "failure": failure, "options": opts, "steps": STEPS}
+    expert = ROOT / "bags" / f"expert_{obs_size}px"
+    if algorithm == "ursfo":
+        ensure_expert_obs(expert, obs_size, 10)
+    seed_everything(seed)
+    learner = make_rl_learner(algorithm, opts, obs_size, torch.device("cpu"), expert if algorithm == "ursfo" else None)
+
+    def on_eval(step: int, ev: dict) -> None:
+        result["curve"] = [p for p in result["curve"] if p[0] < step] + [[step, ev["picked"], round(ev["return_per_scene"], 4)]]
+        result_path.write_text(json.dumps(result))
+
+    folder.mkdir(parents=True, exist_ok=True)
+    train_rl(learner, STEPS, folder, 1000, MODE, obs_size, 10_000 * seed, EVAL_EVERY, 1, on_eval, progress=False, failure=failure)
+    newest = checkpoint.newest(folder)
+    if result.get("final", {}).get("checkpoint") != str(newest):
+        policy = QMapPolicy.from_checkpoint(newest, torch.device("cpu"))
+        ev = evaluate(policy.act, SCENES, EVAL_FIRST_SEED, MODE, obs_size, failure=failure)
+        result["final"] = {"checkpoint": str(newest), "step": policy.meta["step"]} | ev
+    result_path.write_text(json.dumps(result))
 
 
 def ensure_expert_obs(folder: Path, obs_size: int, episodes: int) -> None:
@@ -50,175 +112,140 @@ def ensure_expert_obs(folder: Path, obs_size: int, episodes: int) -> None:
         subprocess.run([*cmd, "--out", str(folder), "--log-dir", str(ROOT / "runs" / "record-rl")], check=True)
 
 
-def scene_episode(act: Callable[[np.ndarray], tuple[int, int]], mode: str, obs_size: int) -> dict:
-    """One episode of ``act`` on the evaluation scene, as ``run_episode`` summarises it."""
-    cell = PickingCell(obs_size)
-    try:
-        return run_episode(cell, act, EVAL_FIRST_SEED, mode)
-    finally:
-        cell.close()
+def random_baseline(failure: str, seeds: list[int]) -> dict:
+    """A uniformly random pixel policy on the evaluation scenes, one random stream per seed."""
+    from pickcell_core.learning.evaluate import EVAL_FIRST_SEED, evaluate
+    from pickcell_core.learning.policy import random_pixel
 
-
-def random_baseline(mode: str, obs_size: int, runs: int = 10) -> list[int]:
-    """Parcels a uniformly random pixel policy picks on the evaluation scene, one episode per
-    random stream 0 .. runs - 1: the level a learned greedy policy has to beat."""
-    rngs = [np.random.default_rng(stream) for stream in range(runs)]
-    return [scene_episode(lambda obs, rng=rng: random_pixel(obs.shape[:2], rng), mode, obs_size)["picked"] for rng in rngs]
-
-
-def record_final(results: dict, seed: str, name: str, run_dir: Path) -> None:
-    """Store the newest checkpoint's greedy episode on the evaluation scene: its outcomes, and
-    how often a miss is followed by the same pixel (a miss leaves the image, hence the
-    arg-max, as it was)."""
-    policy = QMapPolicy.from_checkpoint(checkpoint.newest(run_dir), torch.device("cpu"))
-    attempts = scene_episode(policy.act, results["config"]["mode"], results["config"]["obs_size"])["per_attempt"]
-    pairs = list(itertools.pairwise(attempts))
-    results.setdefault("final", {}).setdefault(seed, {})[name] = {
-        "step": policy.meta["step"],
-        "picked": sum(a["outcome"] == "success" for a in attempts),
-        "outcomes": {o: sum(a["outcome"] == o for a in attempts) for o in sorted({a["outcome"] for a in attempts})},
-        "misses_followed": sum(a["outcome"] != "success" for a, _ in pairs),
-        "same_pixel_after_miss": sum(a["outcome"] != "success" and a["pixel"] == b["pixel"] for a, b in pairs),
-        "distinct_pixels": len({tuple(a["pixel"]) for a in attempts}),
-    }
+    out = {}
+    for seed in seeds:
+        rng = np.random.default_rng(seed)
+        out[str(seed)] = evaluate(
+            lambda obs, rng=rng: random_pixel(obs.shape[:2], rng), SCENES, EVAL_FIRST_SEED, MODE, OBS_SIZE_PX, failure=failure
+        )
+    return out
 
 
 def mean_se(values: list[float]) -> str:
-    """'mean ± standard error' of two or more values, else '—'."""
-    return f"{statistics.mean(values):.1f} ± {statistics.stdev(values) / len(values) ** 0.5:.1f}" if len(values) > 1 else "—"
+    """'mean ± standard error' of two or more values, the value of one, else '—'."""
+    if len(values) > 1:
+        return f"{statistics.mean(values):.1f} ± {statistics.stdev(values) / len(values) ** 0.5:.1f}"
+    return f"{values[0]:.1f} (1 seed)" if values else "—"
 
 
-def plot(runs: dict[str, dict[str, list[list[int]]]], random_picked: list[int], path: Path, title: str) -> None:
-    """Each variant's curve per seed (thin) and, with several seeds, their mean (thick); the
-    random policy's mean as a dashed line."""
+def collect() -> dict:
+    """Every run's result.json, by variant and seed."""
+    results: dict[str, dict[str, dict]] = {}
+    for path in sorted(RUNS.glob("*/seed*/result.json")):
+        r = json.loads(path.read_text())
+        results.setdefault(r["variant"], {})[str(r["seed"])] = r
+    return results
+
+
+def report(seeds: list[int]) -> None:
+    """Write results/rl_curves.{json,md,png}: per variant the final greedy evaluation on the
+    scenes (mean over scenes per seed, then mean ± s.e. over seeds), against random."""
+    runs = collect()
+    baselines = {rule: random_baseline(rule, seeds) for rule in ("discard", "keep")}
+    rows = [
+        "| variant | rule | seeds done | parcels of 42 (mean ± s.e. over seeds) | per seed | return Σf | along the way: mean after step "
+        + str(STEPS // 2)
+        + " |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for name, (_, failure, _, _) in VARIANTS.items():
+        done = {s: r for s, r in runs.get(name, {}).items() if "final" in r}
+        picked = [done[s]["final"]["picked_per_scene"] for s in sorted(done, key=int)]
+        ret = [done[s]["final"]["return_per_scene"] for s in sorted(done, key=int)]
+        late = [
+            statistics.mean(p[1] for p in r["curve"] if p[0] > STEPS // 2)
+            for r in done.values()
+            if any(p[0] > STEPS // 2 for p in r["curve"])
+        ]
+        per = ", ".join(f"{v:.1f}" for v in picked) or "—"
+        rows.append(f"| {name} | {failure} | {len(done)} | {mean_se(picked)} | {per} | {mean_se(ret)} | {mean_se(late)} |")
+    for rule, base in baselines.items():
+        picked = [b["picked_per_scene"] for b in base.values()]
+        ret = [b["return_per_scene"] for b in base.values()]
+        rows.append(
+            f"| random pixels | {rule} | {len(picked)} | {mean_se(picked)} | {', '.join(f'{v:.1f}' for v in picked)} | {mean_se(ret)} | |"
+        )
+    note = (
+        f"Greedy evaluation of each run's final checkpoint ({STEPS} steps, side, {OBS_SIZE_PX} px, width {WIDTH}) on {SCENES} unseen "
+        f"scenes (seeds 1 000 000 ...): parcels picked per scene (of 42), mean over the scenes per seed, "
+        "then mean ± standard error over seeds."
+    )
+    (RESULTS / "rl_curves.md").write_text("\n".join([note, "", *rows]) + "\n")
+    (RESULTS / "rl_curves.json").write_text(json.dumps({"runs": runs, "random": baselines}, indent=1))
+    plot(runs, baselines["discard"], RESULTS / "rl_curves.png")
+
+
+def plot(runs: dict, random: dict, path: Path) -> None:
+    """Each variant's curve on the fixed scene: per seed (thin) and their mean (thick)."""
     import matplotlib
 
     matplotlib.use("Agg")
     from matplotlib import pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7, 4))
-    for colour, name in zip(("tab:blue", "tab:orange", "tab:green"), VARIANTS, strict=True):
-        curves = [run[name] for run in runs.values() if run.get(name)]
-        for points in curves:
-            ax.plot([s for s, _ in points], [p for _, p in points], color=colour, linewidth=0.6, alpha=0.5 if len(curves) > 1 else 1)
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for colour, name in zip(colours, [v for v in VARIANTS if v in runs], strict=False):
+        curves = [r["curve"] for r in runs[name].values() if r["curve"]]
+        for c in curves:
+            ax.plot([p[0] for p in c], [p[1] for p in c], color=colour, linewidth=0.5, alpha=0.4)
         common = min(len(c) for c in curves) if curves else 0
-        if len(curves) > 1 and common:
+        if common:
             mean = [statistics.mean(c[i][1] for c in curves) for i in range(common)]
-            ax.plot([s for s, _ in curves[0][:common]], mean, color=colour, linewidth=2, label=f"{name} (mean of {len(curves)} seeds)")
-        elif curves:
-            ax.lines[-1].set_label(name)
-    ax.axhline(statistics.mean(random_picked), color="grey", linestyle="--", label=f"random pixels (mean of {len(random_picked)})")
+            ax.plot([p[0] for p in curves[0][:common]], mean, color=colour, linewidth=2, label=f"{name} ({len(curves)} seeds)")
+    level = statistics.mean(r["picked_per_scene"] for r in random.values())
+    ax.axhline(level, color="grey", linestyle="--", label="random pixels (discard)")
     ax.set_xlabel("environment steps")
-    ax.set_ylabel("parcels picked on the evaluation scene (of 42)")
+    ax.set_ylabel("parcels picked on the fixed unseen scene (of 42)")
     ax.set_ylim(0, 42)
-    ax.set_title(title)
+    ax.set_title(f"side, discard, {OBS_SIZE_PX} px, width {WIDTH}")
     ax.grid(alpha=0.3)
-    ax.legend()
+    ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
 
 
-def late_mean(points: list[list[int]], half: int) -> float | None:
-    """Mean parcels over the evaluations after step ``half`` (None before the run gets there)."""
-    late = [p for s, p in points if s > half]
-    return statistics.mean(late) if late else None
-
-
-def report(results: dict) -> None:
-    """Write the table (per seed: mean over the evaluations in the run's second half; across
-    seeds: their mean ± standard error) and the plot."""
-    c = results["config"]
-    half = c["steps"] // 2
-    seeds = sorted(results["runs"], key=int)
-    rows = [
-        f"| variant | {' | '.join(f'seed {s}' for s in seeds)} | mean ± s.e. over seeds | best evaluation |",
-        "|---|" + "---|" * (len(seeds) + 2),
-    ]
-    for name in VARIANTS:
-        means = [late_mean(results["runs"][s].get(name, []), half) for s in seeds]
-        spread = mean_se([m for m in means if m is not None])
-        best = max((p for s in seeds for _, p in results["runs"][s].get(name, [])), default="—")
-        cells = " | ".join("—" if m is None else f"{m:.1f}" for m in means)
-        rows.append(f"| {name} | {cells} | {spread} | {best} |")
-    rand = results["random_baseline"]
-    rows.append(f"| random pixels ({len(rand)} episodes) | {' | '.join('' for _ in seeds)} | {mean_se(rand)} | {max(rand)} |")
-    note = f"Parcels of 42 on the evaluation scene, mean over the evaluations after step {half} of {c['steps']}."
-    final = ["| seed | variant | step | picked | outcomes | misses followed by the same pixel | distinct pixels |", "|---" * 7 + "|"]
-    for seed in seeds:
-        for name, f in results.get("final", {}).get(seed, {}).items():
-            outcomes = ", ".join(f"{k} {v}" for k, v in f["outcomes"].items())
-            same = f"{f['same_pixel_after_miss']} of {f['misses_followed']}"
-            final.append(f"| {seed} | {name} | {f['step']} | {f['picked']} | {outcomes} | {same} | {f['distinct_pixels']} |")
-    last = "The newest checkpoint of each run, one greedy episode on the evaluation scene:"
-    (RESULTS / "rl_curves.md").write_text("\n".join([note, "", *rows, "", last, "", *final]) + "\n")
-    title = f"{c['mode']}, {c['obs_size']} px, width {c['width']}, {c['steps']} steps"
-    plot(results["runs"], rand, RESULTS / "rl_curves.png", title)
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
-    parser.add_argument("--steps", type=int, default=6000)
-    parser.add_argument("--obs-size", type=int, default=64)
-    parser.add_argument("--width", type=float, default=0.25)
-    parser.add_argument("--replay", type=int, default=20_000)
-    parser.add_argument("--epsilon-decay", type=int, default=None, help="default: half the steps")
-    parser.add_argument("--lambda2-horizon", type=int, default=None, help="default: 90 %% of the steps")
-    parser.add_argument("--eval-every", type=int, default=126)
-    parser.add_argument("--seeds", type=int, nargs="+", default=[0], help="one run per seed and variant (training scenes 10000·seed + i)")
-    parser.add_argument("--mode", default="side")
-    parser.add_argument("--device", default="auto")
-    parser.add_argument("--runs", type=Path, default=ROOT / "runs" / "rl_curves")
-    parser.add_argument("--expert-obs", type=Path, default=None, help="default: bags/expert_<obs-size>px (10 episodes)")
-    parser.add_argument("--report", action="store_true", help="only rewrite the .md and .png (measures a missing random baseline)")
+    parser.add_argument(
+        "--variants", nargs="+", default=["dql_paper", "ursfo_v1_paper", "ursfo_v2_paper", "dql_cpu", "ursfo_cpu"], choices=list(VARIANTS)
+    )
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--jobs", type=int, default=2, help="runs side by side (one core and one torch thread each)")
+    parser.add_argument("--report", action="store_true", help="only write the table and plot from the runs so far")
+    parser.add_argument("--one", nargs=2, metavar=("VARIANT", "SEED"), help=argparse.SUPPRESS)  # a worker process
     args = parser.parse_args()
     if any(not 0 <= seed < 100 for seed in args.seeds):
         parser.error(f"--seeds must lie in [0, 100) (training scenes 10000·seed + i stay below the evaluation scenes): {args.seeds}")
-    expert = args.expert_obs or ROOT / "bags" / f"expert_{args.obs_size}px"
     RESULTS.mkdir(parents=True, exist_ok=True)
-    out_json = RESULTS / "rl_curves.json"
-    results = json.loads(out_json.read_text()) if out_json.exists() else {"runs": {}}
-    if args.report:
-        c = results["config"]
-        results.setdefault("random_baseline", random_baseline(c["mode"], c["obs_size"]))
-        for seed, run in results["runs"].items():
-            for name in run:
-                run_dir = args.runs / f"seed{seed}" / name
-                if checkpoint.newest(run_dir) and name not in results.get("final", {}).get(seed, {}):
-                    record_final(results, seed, name, run_dir)
-        out_json.write_text(json.dumps(results, indent=1))
-        report(results)
+    if args.one:
+        import torch
+
+        torch.set_num_threads(1)
+        train_one(args.one[0], int(args.one[1]))
         return
-    config = {
-        "lr": 1e-4, "gamma": 0.99, "tau": 0.02, "batch_size": 16, "replay_size": args.replay, "seed_steps": 100, "update_every": 2,
-        "epsilon_start": 1.0, "epsilon_end": 0.05, "epsilon_decay_steps": args.epsilon_decay or args.steps // 2,
-        "width": args.width, "augment": False, "lambda2_horizon_steps": args.lambda2_horizon or int(0.9 * args.steps),
-    }  # fmt: skip
-    shared = config | {"steps": args.steps, "obs_size": args.obs_size, "eval_every": args.eval_every, "mode": args.mode}
-    differs = sorted(k for k in shared if results.get("config", shared).get(k) != shared[k])
-    if differs:
-        sys.exit(f"{out_json} holds runs of another configuration (differs in {', '.join(differs)}); move it away to start afresh")
-    results["config"] = shared
-    results.setdefault("random_baseline", random_baseline(args.mode, args.obs_size))
-    for seed in args.seeds:
-        for name in args.variants:
-            algorithm, schedule = VARIANTS[name]
-            if algorithm == "ursfo":
-                ensure_expert_obs(expert, args.obs_size, 10)
-            seed_everything(seed)
-            options = config | {"seed": seed} | ({"lambda2_schedule": schedule} if schedule else {})
-            learner = make_rl_learner(algorithm, options, args.obs_size, resolve_device(args.device), expert if schedule else None)
-            curve = results["runs"].setdefault(str(seed), {}).setdefault(name, [])
+    if not args.report:
+        env = os.environ | {"OMP_NUM_THREADS": "1"}
+        jobs = [(v, s) for s in args.seeds for v in args.variants]
 
-            def on_eval(step: int, result: dict, curve=curve) -> None:
-                curve[:] = [p for p in curve if p[0] < step] + [[step, result["picked"]]]
-                out_json.write_text(json.dumps(results, indent=1))
+        def launch(job: tuple[str, int]) -> int:
+            log = run_dir(*job).parent / f"seed{job[1]}.log"
+            log.parent.mkdir(parents=True, exist_ok=True)
+            with log.open("a") as out:
+                cmd = [sys.executable, __file__, "--one", job[0], str(job[1])]
+                code = subprocess.run(cmd, stdout=out, stderr=subprocess.STDOUT, env=env, check=False).returncode
+            print(f"{job[0]} seed {job[1]}: {'done' if code == 0 else f'exit {code}, see {log}'}", flush=True)
+            return code
 
-            run_dir = args.runs / f"seed{seed}" / name
-            train_rl(learner, args.steps, run_dir, 1000, args.mode, args.obs_size, 10_000 * seed, args.eval_every, 1, on_eval)
-            record_final(results, str(seed), name, run_dir)
-            out_json.write_text(json.dumps(results, indent=1))
-    report(results)
+        with ThreadPoolExecutor(args.jobs) as pool:
+            codes = list(pool.map(launch, jobs))
+        if any(codes):
+            sys.exit(1)
+    report(args.seeds)
 
 
 if __name__ == "__main__":
