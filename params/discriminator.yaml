@@ -2,4 +2,5 @@
 /**/discriminator:
   ros__parameters:
     checkpoint: ""                          # path of a ursfo .safetensors checkpoint (required)
+    torch_threads: 1                        # torch intra-op threads (scores a pair at a time beside the other nodes; 0: every core)
     device: cpu                             # auto | cpu | cuda

@@ -6,5 +6,6 @@
     epsilon: 0.0                            # 0: greedy; the trainer raises it while exploring
     temperature: 0.0                        # > 0: Boltzmann exploration, softmax(Q / temperature); the trainer sets it
     seed: 0                                 # seeds the exploration
+    torch_threads: 1                        # torch intra-op threads (inference of one frame at a time beside the other nodes; 0: every core)
     device: cpu                             # auto | cpu | cuda
     frame_id: camera_color_optical_frame    # of the Q-map image

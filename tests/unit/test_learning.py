@@ -286,3 +286,36 @@ def test_bc_learns_to_point_at_a_marked_pixel():
         if last["loss"] < 1.0 and last["pixel_accuracy"] == 1.0:
             break
     assert last["loss"] < 1.0 and last["pixel_accuracy"] == 1.0
+
+
+def _record(episode: int, step: int, frame: int, parcels_left: int = 30, outcome: str = "success"):
+    from pickcell_core.learning.transitions import PickRecord
+
+    return PickRecord(episode, step, (frame, 0), (step, step), 1.0 if outcome == "success" else 0.0, outcome, parcels_left)
+
+
+def test_transitions_pair_each_result_with_its_frame_and_the_next_one_in_order():
+    from pickcell_core.learning.transitions import CellTransitions
+
+    cell = CellTransitions(frames_kept=4)
+    cell.add_result(_record(1, 0, 10))  # before the reset's answer: kept for episode 1
+    cell.start(1)
+    cell.add_frame((10, 0), _frame(10))
+    assert cell.ready() == []  # s' not in yet
+    cell.add_frame((11, 0), _frame(11))
+    cell.add_result(_record(1, 1, 11))
+    cell.add_result(_record(7, 0, 11))  # another episode's: dropped
+    first, *rest = cell.ready()
+    assert first.first and first.obs[0, 0, 0] == 10 and first.next_obs[0, 0, 0] == 11 and not rest
+    for frame in (12, 13, 14):  # frame 10 falls out of the kept four
+        cell.add_frame((frame, 0), _frame(frame))
+    cell.add_result(_record(1, 2, 12, parcels_left=0))  # the wall is empty: terminal
+    second, third = cell.ready()
+    assert not second.first and second.obs[0, 0, 0] == 11 and second.next_obs[0, 0, 0] == 12
+    assert third.terminated and not third.truncated and third.last and third.next_obs[0, 0, 0] == 13
+    cell.start(2)
+    cell.add_result(_record(2, 41, 13, parcels_left=5))  # the attempt budget with parcels left: truncated
+    cell.add_result(_record(2, 0, 10))  # its frame is no longer kept: dropped, counted
+    (cut,) = cell.ready()
+    assert cut.first and cut.truncated and not cut.terminated and cut.next_obs[0, 0, 0] == 14
+    assert cell.dropped == 1 and not cell.pending

@@ -16,12 +16,15 @@ from pickcell import runtime
 from pickcell.conversions import image_array
 from pickcell.params import Param, ParameterError, declare_all, load_checkpoint_param
 from pickcell.qos import LATCHED
-from pickcell_core.learning.device import DEVICES, resolve_device
+from pickcell_core.learning.device import DEVICES, resolve_device, set_threads
 from pickcell_core.learning.ursfo import load_discriminator, score
 from pickcell_interfaces.srv import ScoreTransitions
 
 PARAMS = (
     Param("checkpoint", "", "Path of the ursfo .safetensors checkpoint whose discriminator to serve"),
+    Param(
+        "torch_threads", 1, "Torch intra-op threads of this process (scores a pair at a time beside the other nodes; 0: every core)", 0, 256
+    ),
     Param("device", "cpu", "Where the network runs (auto: CUDA when present)", choices=DEVICES),
 )
 
@@ -32,6 +35,7 @@ class DiscriminatorNode(Node):
     def __init__(self) -> None:
         super().__init__("discriminator")
         p = declare_all(self, PARAMS)
+        set_threads(p["torch_threads"])
         self.device = resolve_device(p["device"])
         self.disc = self.load(p["checkpoint"])
         self.create_subscription(String, "discriminator/weights", self.on_weights, LATCHED)

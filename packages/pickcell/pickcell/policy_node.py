@@ -22,7 +22,7 @@ from pickcell.actor import OBS_SIZE, ActorNode
 from pickcell.conversions import image_msg
 from pickcell.params import Param, ParameterError, load_checkpoint_param
 from pickcell.qos import LATCHED
-from pickcell_core.learning.device import DEVICES, resolve_device
+from pickcell_core.learning.device import DEVICES, resolve_device, set_threads
 from pickcell_core.learning.policy import QMapPolicy, choose_pixel
 
 PARAMS = (
@@ -31,6 +31,13 @@ PARAMS = (
     Param("epsilon", 0.0, "Probability of a uniformly random pixel instead of the arg-max (0: greedy)", 0.0, 1.0),
     Param("temperature", 0.0, "Boltzmann exploration: draw from softmax(Q / temperature) (0: arg-max)", 0.0, 1e6),
     Param("seed", 0, "Seeds the exploration", 0, 2**31 - 1),
+    Param(
+        "torch_threads",
+        1,
+        "Torch intra-op threads of this process (inference of one frame at a time beside the other nodes; 0: every core)",
+        0,
+        256,
+    ),
     Param("device", "cpu", "Where the network runs (auto: CUDA when present)", choices=DEVICES),
     Param("frame_id", "camera_color_optical_frame", "Frame of the Q-map image (the observation's)"),
 )
@@ -49,6 +56,7 @@ class PolicyNode(ActorNode):
     def __init__(self) -> None:
         super().__init__("policy", ("rgb",), PARAMS)
         p = self.params
+        set_threads(p["torch_threads"])
         self.device = resolve_device(p["device"])
         self.policy = self.load(p["checkpoint"])
         self.epsilon, self.temperature, self.rng = p["epsilon"], p["temperature"], np.random.default_rng(p["seed"])

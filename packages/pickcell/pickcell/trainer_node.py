@@ -36,18 +36,18 @@ from pickcell.conversions import OUTCOME_NAMES, image_array, image_msg
 from pickcell.params import Param, ParameterError, declare_all
 from pickcell.qos import LATCHED, RESULTS
 from pickcell_core.learning import checkpoint
-from pickcell_core.learning.device import DEVICES, resolve_device, seed_everything
+from pickcell_core.learning.device import DEVICES, resolve_device, seed_everything, set_threads
 from pickcell_core.learning.dql import CRITICS, EXPLORATIONS, LOSSES
 from pickcell_core.learning.evaluate import EVAL_FIRST_SEED
 from pickcell_core.learning.schedules import LAMBDA2_SCHEDULES
 from pickcell_core.learning.train import RLRun, make_rl_learner
+from pickcell_core.learning.transitions import FRAMES_KEPT, CellTransitions, PickRecord
 from pickcell_core.sim import constants as C
-from pickcell_core.task import FAILURE_RULES, episode_end
+from pickcell_core.task import FAILURE_RULES
 from pickcell_interfaces.msg import EpisodeEvent, PickResult
 from pickcell_interfaces.srv import ComputeReward, ResetScene
 
 ALGORITHMS = ("bc", "dql", "ursfo")
-FRAMES_KEPT = 200  # colour frames buffered per cell while the learner updates
 LAST_FRAME_WAIT_S = 5.0  # an ended episode's last frame (s' of its last step) is waited for this long
 PARAMS = (
     Param("algorithm", "dql", "What to learn", choices=ALGORITHMS),
@@ -86,19 +86,17 @@ PARAMS = (
     Param("gp_weight", 10.0, "ursfo: gradient penalty weight on expert pairs", 0.0, 1000.0),
     Param("checkpoint_every", 10_000, "Steps between checkpoints", 1, 10**9),
     Param("sync_every", 50, "Steps between weight announcements to the policy (and discriminator) nodes", 1, 10**9),
+    Param("torch_threads", 0, "Torch intra-op threads of this process (the learner's updates; 0: every core)", 0, 256),
     Param("device", "auto", "Where the learner runs (auto: CUDA when present)", choices=DEVICES),
 )
 
 
 class CellStream:
-    """One cell's side of the run: its frames, pending results, episode and seed."""
+    """One cell's side of the run: its transitions being assembled, episode and seed."""
 
     def __init__(self) -> None:
-        self.frames: dict[tuple[int, int], np.ndarray] = {}  # stamp -> rgb
-        self.pending: list[PickResult] = []
-        self.episode_id: int | None = None
+        self.transitions = CellTransitions(FRAMES_KEPT)
         self.seed = -1
-        self.started = False  # the replay has this episode's first frame
         self.picked = 0  # successes of this episode so far
         self.resetting = False
         self.ended = False
@@ -106,9 +104,9 @@ class CellStream:
 
     def idle(self) -> bool:
         """No episode, or it ended and its last transition is in (or its frame was lost)."""
-        if self.episode_id is None:
+        if self.transitions.episode is None:
             return True
-        return self.ended and (not self.pending or time.monotonic() - self.ended_s > LAST_FRAME_WAIT_S)
+        return self.ended and (not self.transitions.pending or time.monotonic() - self.ended_s > LAST_FRAME_WAIT_S)
 
 
 class TrainerNode(Node):
@@ -119,6 +117,7 @@ class TrainerNode(Node):
         p = self.p = declare_all(self, PARAMS)
         self.out_dir = Path(p["out_dir"])
         seed_everything(p["seed"])
+        set_threads(p["torch_threads"])
         device = resolve_device(p["device"])
         if p["algorithm"] == "bc":
             self.weights_pub = self.create_publisher(String, "policy/weights", LATCHED)
@@ -220,13 +219,13 @@ class TrainerNode(Node):
             self.get_logger().error(f"/cell_{c} refused the reset: {answer.message}")
             self.exit_code = 1
             return
-        cell.episode_id, cell.started, cell.ended, cell.resetting, cell.picked = answer.episode, False, False, False, 0
-        cell.pending = [r for r in cell.pending if r.episode == answer.episode]
+        cell.ended, cell.resetting, cell.picked = False, False, 0
+        cell.transitions.start(answer.episode)
         self.process(c)
 
     def on_episode(self, c: int, msg: EpisodeEvent) -> None:
         cell = self.cells[c]
-        if msg.event == EpisodeEvent.ENDED and msg.episode == cell.episode_id and not cell.ended:
+        if msg.event == EpisodeEvent.ENDED and msg.episode == cell.transitions.episode and not cell.ended:
             cell.ended, cell.ended_s = True, time.monotonic()
 
     # --- transitions
@@ -236,50 +235,36 @@ class TrainerNode(Node):
         except ValueError as err:
             self.get_logger().warning(f"dropped a /cell_{c} frame: {err}")
             return
-        frames = self.cells[c].frames
-        frames[(msg.header.stamp.sec, msg.header.stamp.nanosec)] = frame.copy()
-        for old in sorted(frames)[:-FRAMES_KEPT]:
-            del frames[old]
+        self.cells[c].transitions.add_frame((msg.header.stamp.sec, msg.header.stamp.nanosec), frame.copy())
         self.process(c)
 
     def on_result(self, c: int, msg: PickResult) -> None:
         if msg.outcome != PickResult.REJECTED:
-            self.cells[c].pending.append(msg)
+            stamp = (msg.frame_stamp.sec, msg.frame_stamp.nanosec)
+            outcome = OUTCOME_NAMES.get(msg.outcome, "unknown")
+            record = PickRecord(msg.episode, msg.step, stamp, (msg.row, msg.col), msg.task_reward, outcome, msg.parcels_left, msg)
+            self.cells[c].transitions.add_result(record)
             self.process(c)
 
     def process(self, c: int) -> None:
-        """Turn the cell's pending results into transitions once their s' has arrived."""
+        """Feed the cell's transitions whose s' has arrived to the run."""
         cell = self.cells[c]
-        while cell.pending and cell.episode_id is not None and self.learner.step < self.p["steps"]:
-            result = cell.pending[0]
-            if result.episode != cell.episode_id:
-                cell.pending.pop(0)
-                continue
-            s_key = (result.frame_stamp.sec, result.frame_stamp.nanosec)
-            later = [k for k in cell.frames if k > s_key]
-            if not later:
-                return  # s' is not in yet
-            cell.pending.pop(0)
-            if s_key not in cell.frames:
-                self.dropped += 1
-                self.get_logger().warning(f"/cell_{c}: the frame of step {result.step} was lost; {self.dropped} transitions dropped")
-                continue
-            s, s_next = cell.frames[s_key], cell.frames[min(later)]
-            if not cell.started:
-                self.run.start_episode(s, c)
-                cell.started = True
-            terminated, truncated = episode_end(result.step + 1, result.parcels_left)
-            outcome = OUTCOME_NAMES.get(result.outcome, "unknown")
-            self.run.step((result.row, result.col), result.task_reward, s_next, terminated, truncated, outcome, c)
+        dropped = cell.transitions.dropped
+        for t in cell.transitions.ready(limit=self.p["steps"] - self.learner.step):
+            if t.first:
+                self.run.start_episode(t.obs, c)
+            self.run.step(t.pixel, t.reward, t.next_obs, t.terminated, t.truncated, t.outcome, c)
             self.bar.update()
-            cell.picked += result.outcome == PickResult.SUCCESS
-            if terminated or truncated:
-                cell.started = False
+            cell.picked += t.outcome == "success"
+            if t.last:
                 self.run.end_episode(cell.picked, cell.seed, c)
                 self.bar.set_postfix(picked=cell.picked, eps=f"{self.learner.epsilon():.2f}")
-            self.log_reward(c, s, result, s_next)
+            self.log_reward(c, t.obs, t.record.source, t.next_obs)
             if self.learner.step % self.p["sync_every"] == 0:
                 self.publish_weights()
+        if cell.transitions.dropped > dropped:
+            self.dropped += cell.transitions.dropped - dropped
+            self.get_logger().warning(f"/cell_{c}: a frame was lost; {self.dropped} transitions dropped")
 
     def log_reward(self, c: int, s: np.ndarray, result: PickResult, s_next: np.ndarray) -> None:
         """Ask the cell's reward service for (f, style, r_tot) of a transition; log it."""

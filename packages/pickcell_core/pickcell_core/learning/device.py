@@ -26,3 +26,13 @@ def seed_everything(seed: int) -> None:
     random.seed(seed)
     np.random.seed(seed)  # third-party code may draw from the global generator
     torch.manual_seed(seed)
+
+
+def set_threads(threads: int) -> None:
+    """Torch's intra-op threads for this process (0: torch's default, every core). A node that
+    runs a small network beside other processes takes 1: idle OpenMP threads spin and take
+    the cores the physics and the learner need."""
+    if threads < 0:
+        raise ValueError(f"threads must be >= 0, got {threads}")
+    if threads:
+        torch.set_num_threads(threads)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 from pathlib import Path
 
 from torch.utils.tensorboard import SummaryWriter
@@ -21,11 +22,12 @@ class RunLog:
         self.jsonl = (self.out_dir / "metrics.jsonl").open("a")
 
     def log(self, step: int, kind: str, metrics: dict[str, float]) -> None:
-        """One row of metrics of ``kind`` (train, episode, eval) at ``step``."""
+        """One row of metrics of ``kind`` (train, episode, eval) at ``step``, with its wall time
+        (Unix seconds: rates such as steps per second come from it)."""
         for key, value in metrics.items():
             if isinstance(value, (int, float)) and math.isfinite(value):
                 self.tb.add_scalar(f"{kind}/{key}", value, step)
-        self.jsonl.write(json.dumps({"step": step, "kind": kind, **metrics}) + "\n")
+        self.jsonl.write(json.dumps({"step": step, "kind": kind, "time_s": round(time.time(), 3), **metrics}) + "\n")
         self.jsonl.flush()
 
     def save(self, learner, extra: dict | None = None) -> Path:

@@ -1,0 +1,106 @@
+"""Transitions from a cell's streams: frames and pick results, as they arrive over the node
+graph, paired into (s, a, f, s', terminated, truncated).
+
+A pick result names the stamp of the frame its pixel was chosen on (s); s' is the first
+frame after it. Results wait until their s' has arrived; a result whose s is no longer kept
+(or was never received) is dropped and counted. Results of another episode than the one
+started are dropped. Pure Python: the trainer node feeds it from its subscriptions.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pickcell_core.task import episode_end
+
+FRAMES_KEPT = 200  # colour frames buffered per cell while the learner updates
+
+Stamp = tuple[int, int]  # (sec, nanosec): ordered
+
+
+@dataclass(frozen=True)
+class PickRecord:
+    """What the trainer needs of one pick result."""
+
+    episode: int  # the executor's episode number
+    step: int  # the attempt's index in its episode, from 0
+    frame: Stamp  # stamp of the frame the pixel was chosen on
+    pixel: tuple[int, int]
+    reward: float  # the task reward f
+    outcome: str  # an Outcome value
+    parcels_left: int
+    source: object = field(default=None, compare=False)  # what it came from (the trainer: its message)
+
+
+@dataclass
+class Transition:
+    """One step of a cell, ready for the replay."""
+
+    obs: np.ndarray
+    pixel: tuple[int, int]
+    reward: float
+    next_obs: np.ndarray
+    terminated: bool
+    truncated: bool
+    outcome: str
+    first: bool  # the first transition of its episode: obs starts the replay's stream
+    record: PickRecord
+
+    @property
+    def last(self) -> bool:
+        """The episode ended with this step."""
+        return self.terminated or self.truncated
+
+
+@dataclass
+class CellTransitions:
+    """One cell's frames and pending results, paired into transitions in step order."""
+
+    frames_kept: int = FRAMES_KEPT
+    frames: dict[Stamp, np.ndarray] = field(default_factory=dict)
+    pending: list[PickRecord] = field(default_factory=list)
+    episode: int | None = None  # the episode being assembled
+    started: bool = False  # its first transition went out
+    dropped: int = 0  # results whose frame was lost
+
+    def start(self, episode: int) -> None:
+        """A new episode of the cell began (its reset was answered)."""
+        self.episode, self.started = episode, False
+        self.pending = [r for r in self.pending if r.episode == episode]
+
+    def add_frame(self, stamp: Stamp, rgb: np.ndarray) -> None:
+        """A colour frame; only the newest ``frames_kept`` are kept."""
+        self.frames[stamp] = rgb
+        if len(self.frames) > self.frames_kept:
+            for old in sorted(self.frames)[: len(self.frames) - self.frames_kept]:
+                del self.frames[old]
+
+    def add_result(self, record: PickRecord) -> None:
+        """A pick result (rejected goals are not results: leave them out)."""
+        self.pending.append(record)
+
+    def ready(self, limit: int | None = None) -> list[Transition]:
+        """The transitions whose s' has arrived, in order (at most ``limit``); lost ones are
+        counted in ``dropped``."""
+        out = []
+        while self.pending and self.episode is not None and (limit is None or len(out) < limit):
+            record = self.pending[0]
+            if record.episode != self.episode:
+                self.pending.pop(0)
+                continue
+            later = [k for k in self.frames if k > record.frame]
+            if not later:
+                break  # s' is not in yet
+            self.pending.pop(0)
+            if record.frame not in self.frames:
+                self.dropped += 1
+                continue
+            terminated, truncated = episode_end(record.step + 1, record.parcels_left)
+            obs, next_obs = self.frames[record.frame], self.frames[min(later)]
+            out.append(
+                Transition(obs, record.pixel, record.reward, next_obs, terminated, truncated, record.outcome, not self.started, record)
+            )
+            self.started = not (terminated or truncated)
+        return out
