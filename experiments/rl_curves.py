@@ -119,10 +119,13 @@ def random_baseline(failure: str, seeds: list[int]) -> dict:
 
     out = {}
     for seed in seeds:
-        rng = np.random.default_rng(seed)
-        out[str(seed)] = evaluate(
-            lambda obs, rng=rng: random_pixel(obs.shape[:2], rng), SCENES, EVAL_FIRST_SEED, MODE, OBS_SIZE_PX, failure=failure
-        )
+        cached = RUNS / "random" / f"{failure}_seed{seed}.json"  # kept, as a run's result is
+        if not cached.exists():
+            rng = np.random.default_rng(seed)
+            act = lambda obs, rng=rng: random_pixel(obs.shape[:2], rng)  # noqa: E731
+            cached.parent.mkdir(parents=True, exist_ok=True)
+            cached.write_text(json.dumps(evaluate(act, SCENES, EVAL_FIRST_SEED, MODE, OBS_SIZE_PX, failure=failure)))
+        out[str(seed)] = json.loads(cached.read_text())
     return out
 
 
