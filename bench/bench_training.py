@@ -51,10 +51,12 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=400)
     parser.add_argument("--rounds", type=int, default=2)
     parser.add_argument("--from-step", type=int, default=120, help="rates count from this step on (after the 100 seed steps)")
+    parser.add_argument("--keep", type=Path, default=None, help="keep the runs (metrics, node logs) in this folder")
     args = parser.parse_args()
     kinds = ("in_process", "graph_1", "graph_2")
     rates: dict[str, list[float]] = {k: [] for k in kinds}
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory() as scratch:
+        tmp = args.keep or scratch
         for r in range(args.rounds):
             for i, kind in enumerate(kinds):
                 folder = Path(tmp) / f"{kind}_{r}"

@@ -301,10 +301,11 @@ def test_transitions_pair_each_result_with_its_frame_and_the_next_one_in_order()
     cell.add_result(_record(1, 0, 10))  # before the reset's answer: kept for episode 1
     cell.start(1)
     cell.add_frame((10, 0), _frame(10))
-    assert cell.ready() == []  # s' not in yet
+    assert cell.ready() == [] and cell.waiting_for_frame()  # s' not in yet
     cell.add_frame((11, 0), _frame(11))
     cell.add_result(_record(1, 1, 11))
     cell.add_result(_record(7, 0, 11))  # another episode's: dropped
+    assert not cell.waiting_for_frame()  # the learner has work queued: nothing is lost by waiting
     first, *rest = cell.ready()
     assert first.first and first.obs[0, 0, 0] == 10 and first.next_obs[0, 0, 0] == 11 and not rest
     for frame in (12, 13, 14):  # frame 10 falls out of the kept four

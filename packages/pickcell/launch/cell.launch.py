@@ -3,7 +3,8 @@
 Starts executor, camera, reward and the actor in namespace `namespace`, each with its
 parameter file from share/pickcell/params (override with params_dir:=...). The actor is
 the scripted expert (actor:=expert) or the learned Q-map policy (actor:=policy
-checkpoint:=PATH). In the venv, `pickcell up` does the same with its own process handling.
+checkpoint:=PATH). failure:=discard|keep sets the executor's failure rule. In the venv,
+`pickcell up` does the same with its own process handling.
 """
 
 import os
@@ -28,7 +29,8 @@ def generate_launch_description() -> LaunchDescription:
     """The cell's nodes, namespaced, with their parameter files."""
     default_params = os.path.join(get_package_share_directory("pickcell"), "params")
     namespace, params_dir, actor = LaunchConfiguration("namespace"), LaunchConfiguration("params_dir"), LaunchConfiguration("actor")
-    nodes = [_node(name, params_dir, namespace) for name in NODES]
+    failure = {"failure": LaunchConfiguration("failure")}
+    nodes = [_node(name, params_dir, namespace, **({"overrides": [failure]} if name == "executor" else {})) for name in NODES]
     nodes.append(_node("expert", params_dir, namespace, condition=IfCondition(EqualsSubstitution(actor, "expert"))))
     nodes.append(
         _node(
@@ -45,6 +47,9 @@ def generate_launch_description() -> LaunchDescription:
             DeclareLaunchArgument("params_dir", default_value=default_params, description="Folder of <node>.yaml files"),
             DeclareLaunchArgument("actor", default_value="expert", choices=list(ACTORS), description="The cell's actor"),
             DeclareLaunchArgument("checkpoint", default_value="", description="actor:=policy: the .safetensors checkpoint"),
+            DeclareLaunchArgument(
+                "failure", default_value="discard", choices=["discard", "keep"], description="What a failed attempt does (executor)"
+            ),
             *nodes,
         ]
     )

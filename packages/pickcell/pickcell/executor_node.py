@@ -60,6 +60,7 @@ class ExecutorNode(Node):
         self.frame_arrived = threading.Condition()
         self.latest_stamp: Time | None = None
         self.rendered = threading.Event()  # the camera has answered the last render request
+        self.render_requests = 0  # render requests sent
         self.first_valid_stamp: Time | None = None  # the frame rendered after the last change
         self.latest_xyz = None
         self.joint_pub = self.create_publisher(JointState, "joint_states", 10)
@@ -188,14 +189,19 @@ class ExecutorNode(Node):
             r, g, b, a = world.parcel_rgba[body]
             request.colors.append(ColorRGBA(r=r, g=g, b=b, a=a))
         self.rendered.clear()
-        self.render_client.call_async(request).add_done_callback(self.on_rendered)
+        self.render_requests += 1
+        number = self.render_requests
+        self.render_client.call_async(request).add_done_callback(lambda future: self.on_rendered(future, number))
 
-    def on_rendered(self, future) -> None:
-        """The camera's answer to a render request (its frame comes by topic): frames
-        older than this one show the world as it was before the last change."""
+    def on_rendered(self, future, number: int) -> None:
+        """The camera's answer to render request ``number`` (its frame comes by topic):
+        frames older than the newest request's show the world as it was before the last
+        change (a failure under ``discard`` can change it again after a first render)."""
         answer = future.result()
         if not answer.success:
             self.get_logger().error(f"the camera did not render: {answer.message}")
+        if number != self.render_requests:
+            return  # a newer render is on its way: its frame is the first valid one
         self.first_valid_stamp = answer.stamp
         self.rendered.set()
 

@@ -48,7 +48,8 @@ from pickcell_interfaces.msg import EpisodeEvent, PickResult
 from pickcell_interfaces.srv import ComputeReward, ResetScene
 
 ALGORITHMS = ("bc", "dql", "ursfo")
-LAST_FRAME_WAIT_S = 5.0  # an ended episode's last frame (s' of its last step) is waited for this long
+LAST_FRAME_WAIT_S = 5.0  # an ended episode's last frame (s' of its last step) is waited for this long once nothing else is pending
+RESULTS_LOST_S = 60.0  # an ended episode whose results have not all come by then lost some (e.g. its executor restarted)
 PARAMS = (
     Param("algorithm", "dql", "What to learn", choices=ALGORITHMS),
     Param("out_dir", "runs/trainer", "Checkpoints, metrics.jsonl, TensorBoard events; a run resumes from here"),
@@ -86,7 +87,13 @@ PARAMS = (
     Param("gp_weight", 10.0, "ursfo: gradient penalty weight on expert pairs", 0.0, 1000.0),
     Param("checkpoint_every", 10_000, "Steps between checkpoints", 1, 10**9),
     Param("sync_every", 50, "Steps between weight announcements to the policy (and discriminator) nodes", 1, 10**9),
-    Param("torch_threads", 0, "Torch intra-op threads of this process (the learner's updates; 0: every core)", 0, 256),
+    Param(
+        "torch_threads",
+        1,
+        "Torch intra-op threads of the learner (1: leaves the other cores to the cells on this host; 0: every core)",
+        0,
+        256,
+    ),
     Param("device", "auto", "Where the learner runs (auto: CUDA when present)", choices=DEVICES),
 )
 
@@ -101,12 +108,22 @@ class CellStream:
         self.resetting = False
         self.ended = False
         self.ended_s = 0.0  # when the episode's end was seen (monotonic)
+        self.attempts = 0  # attempts of the ended episode (its end event's)
 
     def idle(self) -> bool:
-        """No episode, or it ended and its last transition is in (or its frame was lost)."""
+        """No episode, or it ended and every one of its results (its end event says how many;
+        they can come after the event) turned into a transition, however long the learner takes
+        for them; or the last ones wait for a next frame that has not come for
+        LAST_FRAME_WAIT_S since the end (it was lost); or RESULTS_LOST_S passed."""
         if self.transitions.episode is None:
             return True
-        return self.ended and (not self.transitions.pending or time.monotonic() - self.ended_s > LAST_FRAME_WAIT_S)
+        if not self.ended:
+            return False
+        if self.transitions.complete(self.attempts):
+            return True
+        waited_s = time.monotonic() - self.ended_s
+        frame_lost = waited_s > LAST_FRAME_WAIT_S and self.transitions.received >= self.attempts and self.transitions.waiting_for_frame()
+        return frame_lost or waited_s > RESULTS_LOST_S
 
 
 class TrainerNode(Node):
@@ -220,13 +237,17 @@ class TrainerNode(Node):
             self.exit_code = 1
             return
         cell.ended, cell.resetting, cell.picked = False, False, 0
+        lost = sum(r.episode != answer.episode for r in cell.transitions.pending)
+        if lost:
+            self.get_logger().warning(f"/cell_{c}: {lost} results of the last episode had no next frame: not learned from")
         cell.transitions.start(answer.episode)
+        self.get_logger().info(f"/cell_{c}: episode {answer.episode} started (seed {cell.seed})")
         self.process(c)
 
     def on_episode(self, c: int, msg: EpisodeEvent) -> None:
         cell = self.cells[c]
         if msg.event == EpisodeEvent.ENDED and msg.episode == cell.transitions.episode and not cell.ended:
-            cell.ended, cell.ended_s = True, time.monotonic()
+            cell.ended, cell.ended_s, cell.attempts = True, time.monotonic(), msg.attempts
 
     # --- transitions
     def on_frame(self, c: int, msg: Image) -> None:
@@ -257,6 +278,9 @@ class TrainerNode(Node):
             self.bar.update()
             cell.picked += t.outcome == "success"
             if t.last:
+                self.get_logger().info(
+                    f"/cell_{c}: episode {t.record.episode} learned from ({t.record.step + 1} steps, {cell.picked} picked)"
+                )
                 self.run.end_episode(cell.picked, cell.seed, c)
                 self.bar.set_postfix(picked=cell.picked, eps=f"{self.learner.epsilon():.2f}")
             self.log_reward(c, t.obs, t.record.source, t.next_obs)

@@ -10,6 +10,7 @@ Training episodes take seeds first_seed, first_seed + 1, ... (below the evaluati
 from __future__ import annotations
 
 import json
+import time
 from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
@@ -148,9 +149,11 @@ class RLRun:
         self.replay.add(pixel, reward, next_frame, terminated, truncated, stream)
         self.stats.setdefault(stream, EpisodeStats()).add(pixel, reward, outcome)
         if learner.update_due() and len(self.replay) >= self.warm_up:
+            start_s = time.perf_counter()
             metrics = learner.learn(self.replay)
             if learner.step % LOG_EVERY == 0:
-                self.log.log(learner.step, "train", metrics | {"epsilon": learner.epsilon(), "temperature": learner.temperature()})
+                timing = {"update_s": time.perf_counter() - start_s}  # wall time of this update (where the time goes)
+                self.log.log(learner.step, "train", metrics | {"epsilon": learner.epsilon(), "temperature": learner.temperature()} | timing)
         return self.save() if learner.step % self.checkpoint_every == 0 else None
 
     def end_episode(self, picked: int, seed: int, stream: int = 0) -> None:

@@ -63,12 +63,14 @@ class CellTransitions:
     pending: list[PickRecord] = field(default_factory=list)
     episode: int | None = None  # the episode being assembled
     started: bool = False  # its first transition went out
+    received: int = 0  # results of the episode received so far
     dropped: int = 0  # results whose frame was lost
 
     def start(self, episode: int) -> None:
         """A new episode of the cell began (its reset was answered)."""
         self.episode, self.started = episode, False
         self.pending = [r for r in self.pending if r.episode == episode]
+        self.received = len(self.pending)
 
     def add_frame(self, stamp: Stamp, rgb: np.ndarray) -> None:
         """A colour frame; only the newest ``frames_kept`` are kept."""
@@ -80,6 +82,18 @@ class CellTransitions:
     def add_result(self, record: PickRecord) -> None:
         """A pick result (rejected goals are not results: leave them out)."""
         self.pending.append(record)
+        self.received += record.episode == self.episode
+
+    def complete(self, attempts: int) -> bool:
+        """True once all ``attempts`` results of the episode (its end event says how many) came
+        in and none waits any more: the cell can start its next episode without losing one."""
+        return self.received >= attempts and not any(r.episode == self.episode for r in self.pending)
+
+    def waiting_for_frame(self) -> bool:
+        """True if the next pending result of the episode waits for its s' (no later frame yet):
+        only a frame that is still to come can move the queue on."""
+        pending = [r for r in self.pending if r.episode == self.episode]
+        return bool(pending) and not any(k > pending[0].frame for k in self.frames)
 
     def ready(self, limit: int | None = None) -> list[Transition]:
         """The transitions whose s' has arrived, in order (at most ``limit``); lost ones are
