@@ -184,7 +184,8 @@ def report(seeds: list[int]) -> None:
 
 
 def plot(runs: dict, random: dict, path: Path) -> None:
-    """Each variant's curve on the fixed scene: per seed (thin) and their mean (thick)."""
+    """Each variant's curve on the fixed scene: per seed (thin) and the mean of its finished
+    runs (thick)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -193,9 +194,9 @@ def plot(runs: dict, random: dict, path: Path) -> None:
     fig, ax = plt.subplots(figsize=(8, 4.5))
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for colour, name in zip(colours, [v for v in VARIANTS if v in runs], strict=False):
-        curves = [r["curve"] for r in runs[name].values() if r["curve"]]
-        for c in curves:
-            ax.plot([p[0] for p in c], [p[1] for p in c], color=colour, linewidth=0.5, alpha=0.4)
+        for r in runs[name].values():  # every run, finished or not (thin)
+            ax.plot([p[0] for p in r["curve"]], [p[1] for p in r["curve"]], color=colour, linewidth=0.5, alpha=0.4)
+        curves = [r["curve"] for r in runs[name].values() if "final" in r]  # the mean: finished runs only
         common = min(len(c) for c in curves) if curves else 0
         if common:
             mean = [statistics.mean(c[i][1] for c in curves) for i in range(common)]
