@@ -38,5 +38,5 @@
     gp_weight: 10.0                         # ursfo: gradient penalty weight on expert pairs
     checkpoint_every: 10000                 # Steps between checkpoints
     sync_every: 50                          # Steps between weight announcements to the policy (and discriminator) nodes
-    torch_threads: 1                        # torch intra-op threads of the learner (1: the other cores to the cells on this host; 0: every core)
+    torch_threads: 0                        # torch intra-op threads of the learner (0: every core; cells overlap its updates)
     device: auto                            # Where the learner runs (auto: CUDA when present)

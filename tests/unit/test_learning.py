@@ -305,7 +305,7 @@ def test_transitions_pair_each_result_with_its_frame_and_the_next_one_in_order()
     cell.add_frame((11, 0), _frame(11))
     cell.add_result(_record(1, 1, 11))
     cell.add_result(_record(7, 0, 11))  # another episode's: dropped
-    assert not cell.waiting_for_frame()  # the learner has work queued: nothing is lost by waiting
+    assert cell.waiting_for_frame() and not cell.complete(2)  # the episode's last result waits for its s'
     first, *rest = cell.ready()
     assert first.first and first.obs[0, 0, 0] == 10 and first.next_obs[0, 0, 0] == 11 and not rest
     for frame in (12, 13, 14):  # frame 10 falls out of the kept four
@@ -314,7 +314,14 @@ def test_transitions_pair_each_result_with_its_frame_and_the_next_one_in_order()
     second, third = cell.ready()
     assert not second.first and second.obs[0, 0, 0] == 11 and second.next_obs[0, 0, 0] == 12
     assert third.terminated and not third.truncated and third.last and third.next_obs[0, 0, 0] == 13
+    assert cell.complete(3)
+    cell.add_result(_record(1, 3, 14))  # episode 1 again: the next episode may start before the learner is through
+    assert not cell.complete(4) and cell.complete(4, backlog=None) is False  # s' of its last result is not in
+    cell.add_frame((14, 5), _frame(14))
+    assert cell.complete(4) and not cell.complete(4, backlog=0)  # one result still waits for the learner
     cell.start(2)
+    (late,) = cell.ready()  # still learned from, after the reset, before episode 2's
+    assert late.record.episode == 1 and not late.first
     cell.add_result(_record(2, 41, 13, parcels_left=5))  # the attempt budget with parcels left: truncated
     cell.add_result(_record(2, 0, 10))  # its frame is no longer kept: dropped, counted
     (cut,) = cell.ready()

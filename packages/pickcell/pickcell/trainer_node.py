@@ -87,13 +87,7 @@ PARAMS = (
     Param("gp_weight", 10.0, "ursfo: gradient penalty weight on expert pairs", 0.0, 1000.0),
     Param("checkpoint_every", 10_000, "Steps between checkpoints", 1, 10**9),
     Param("sync_every", 50, "Steps between weight announcements to the policy (and discriminator) nodes", 1, 10**9),
-    Param(
-        "torch_threads",
-        1,
-        "Torch intra-op threads of the learner (1: leaves the other cores to the cells on this host; 0: every core)",
-        0,
-        256,
-    ),
+    Param("torch_threads", 0, "Torch intra-op threads of the learner (0: every core)", 0, 256),
     Param("device", "auto", "Where the learner runs (auto: CUDA when present)", choices=DEVICES),
 )
 
@@ -103,8 +97,9 @@ class CellStream:
 
     def __init__(self) -> None:
         self.transitions = CellTransitions(FRAMES_KEPT)
-        self.seed = -1
-        self.picked = 0  # successes of this episode so far
+        self.seed = -1  # of the newest episode
+        self.seeds: dict[int, int] = {}  # episode -> seed, until its last transition is learned from
+        self.picked = 0  # successes so far of the episode being learned from
         self.resetting = False
         self.ended = False
         self.ended_s = 0.0  # when the episode's end was seen (monotonic)
@@ -112,14 +107,15 @@ class CellStream:
 
     def idle(self) -> bool:
         """No episode, or it ended and every one of its results (its end event says how many;
-        they can come after the event) turned into a transition, however long the learner takes
-        for them; or the last ones wait for a next frame that has not come for
-        LAST_FRAME_WAIT_S since the end (it was lost); or RESULTS_LOST_S passed."""
+        they can come after the event) and the frame after the last came in, with at most an
+        episode's worth of results still waiting for the learner (they are learned from in
+        order while the next episode runs); or that frame has not come for LAST_FRAME_WAIT_S
+        since the end (it was lost); or RESULTS_LOST_S passed."""
         if self.transitions.episode is None:
             return True
         if not self.ended:
             return False
-        if self.transitions.complete(self.attempts):
+        if self.transitions.complete(self.attempts, backlog=C.ATTEMPTS_PER_EPISODE):
             return True
         waited_s = time.monotonic() - self.ended_s
         frame_lost = waited_s > LAST_FRAME_WAIT_S and self.transitions.received >= self.attempts and self.transitions.waiting_for_frame()
@@ -236,10 +232,8 @@ class TrainerNode(Node):
             self.get_logger().error(f"/cell_{c} refused the reset: {answer.message}")
             self.exit_code = 1
             return
-        cell.ended, cell.resetting, cell.picked = False, False, 0
-        lost = sum(r.episode != answer.episode for r in cell.transitions.pending)
-        if lost:
-            self.get_logger().warning(f"/cell_{c}: {lost} results of the last episode had no next frame: not learned from")
+        cell.ended, cell.resetting = False, False
+        cell.seeds[answer.episode] = cell.seed
         cell.transitions.start(answer.episode)
         self.get_logger().info(f"/cell_{c}: episode {answer.episode} started (seed {cell.seed})")
         self.process(c)
@@ -274,6 +268,7 @@ class TrainerNode(Node):
         for t in cell.transitions.ready(limit=self.p["steps"] - self.learner.step):
             if t.first:
                 self.run.start_episode(t.obs, c)
+                cell.picked = 0
             self.run.step(t.pixel, t.reward, t.next_obs, t.terminated, t.truncated, t.outcome, c)
             self.bar.update()
             cell.picked += t.outcome == "success"
@@ -281,7 +276,7 @@ class TrainerNode(Node):
                 self.get_logger().info(
                     f"/cell_{c}: episode {t.record.episode} learned from ({t.record.step + 1} steps, {cell.picked} picked)"
                 )
-                self.run.end_episode(cell.picked, cell.seed, c)
+                self.run.end_episode(cell.picked, cell.seeds.pop(t.record.episode, -1), c)
                 self.bar.set_postfix(picked=cell.picked, eps=f"{self.learner.epsilon():.2f}")
             self.log_reward(c, t.obs, t.record.source, t.next_obs)
             if self.learner.step % self.p["sync_every"] == 0:

@@ -56,21 +56,30 @@ class Transition:
 
 @dataclass
 class CellTransitions:
-    """One cell's frames and pending results, paired into transitions in step order."""
+    """One cell's frames and pending results, paired into transitions in step order. The
+    cell may start its next episode while results of the last one still wait for the learner
+    (``complete``): they stay queued, in order, and the replay sees one episode after the other."""
 
     frames_kept: int = FRAMES_KEPT
     frames: dict[Stamp, np.ndarray] = field(default_factory=dict)
     pending: list[PickRecord] = field(default_factory=list)
-    episode: int | None = None  # the episode being assembled
-    started: bool = False  # its first transition went out
-    received: int = 0  # results of the episode received so far
+    episode: int | None = None  # the newest episode started
+    episodes: set[int] = field(default_factory=set)  # every episode started: their results count
+    last_out: int | None = None  # episode of the last transition that went out
+    received: int = 0  # results of the newest episode received so far
     dropped: int = 0  # results whose frame was lost
 
     def start(self, episode: int) -> None:
-        """A new episode of the cell began (its reset was answered)."""
-        self.episode, self.started = episode, False
-        self.pending = [r for r in self.pending if r.episode == episode]
-        self.received = len(self.pending)
+        """A new episode of the cell began (its reset was answered). Results of earlier
+        episodes still without a next frame lost it (the new episode's frames must not
+        become their s'): they are dropped and counted."""
+        newest = max(self.frames, default=None)
+        lost = [r for r in self.pending if r.episode != episode and (newest is None or newest <= r.frame)]
+        self.dropped += len(lost)
+        self.episode = episode
+        self.episodes.add(episode)
+        self.pending = [r for r in self.pending if r.episode in self.episodes and r not in lost]
+        self.received = sum(r.episode == episode for r in self.pending)
 
     def add_frame(self, stamp: Stamp, rgb: np.ndarray) -> None:
         """A colour frame; only the newest ``frames_kept`` are kept."""
@@ -84,24 +93,28 @@ class CellTransitions:
         self.pending.append(record)
         self.received += record.episode == self.episode
 
-    def complete(self, attempts: int) -> bool:
-        """True once all ``attempts`` results of the episode (its end event says how many) came
-        in and none waits any more: the cell can start its next episode without losing one."""
-        return self.received >= attempts and not any(r.episode == self.episode for r in self.pending)
+    def complete(self, attempts: int, backlog: int | None = None) -> bool:
+        """True once all ``attempts`` results of the newest episode (its end event says how
+        many) and the frame after its last came in, and at most ``backlog`` results wait for
+        the learner: the cell can start its next episode without losing or mixing one."""
+        mine = [r for r in self.pending if r.episode == self.episode]
+        if self.received < attempts or (backlog is not None and len(self.pending) > backlog):
+            return False
+        return not mine or any(k > mine[-1].frame for k in self.frames)
 
     def waiting_for_frame(self) -> bool:
-        """True if the next pending result of the episode waits for its s' (no later frame yet):
-        only a frame that is still to come can move the queue on."""
-        pending = [r for r in self.pending if r.episode == self.episode]
-        return bool(pending) and not any(k > pending[0].frame for k in self.frames)
+        """True if the last pending result of the newest episode waits for its s' (no later
+        frame yet): only a frame that is still to come can complete the episode."""
+        mine = [r for r in self.pending if r.episode == self.episode]
+        return bool(mine) and not any(k > mine[-1].frame for k in self.frames)
 
     def ready(self, limit: int | None = None) -> list[Transition]:
         """The transitions whose s' has arrived, in order (at most ``limit``); lost ones are
         counted in ``dropped``."""
         out = []
-        while self.pending and self.episode is not None and (limit is None or len(out) < limit):
+        while self.pending and (limit is None or len(out) < limit):
             record = self.pending[0]
-            if record.episode != self.episode:
+            if record.episode not in self.episodes:
                 self.pending.pop(0)
                 continue
             later = [k for k in self.frames if k > record.frame]
@@ -113,8 +126,7 @@ class CellTransitions:
                 continue
             terminated, truncated = episode_end(record.step + 1, record.parcels_left)
             obs, next_obs = self.frames[record.frame], self.frames[min(later)]
-            out.append(
-                Transition(obs, record.pixel, record.reward, next_obs, terminated, truncated, record.outcome, not self.started, record)
-            )
-            self.started = not (terminated or truncated)
+            first = record.episode != self.last_out
+            out.append(Transition(obs, record.pixel, record.reward, next_obs, terminated, truncated, record.outcome, first, record))
+            self.last_out = record.episode
         return out
