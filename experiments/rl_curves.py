@@ -137,8 +137,10 @@ def mean_se(values: list[float]) -> str:
 
 
 def collect() -> dict:
-    """Every run's result.json, by variant and seed."""
-    results: dict[str, dict[str, dict]] = {}
+    """Every run's result.json, by variant and seed; runs no longer on this machine (runs/ is
+    not kept) come from the committed results/rl_curves.json."""
+    committed = RESULTS / "rl_curves.json"
+    results: dict[str, dict[str, dict]] = json.loads(committed.read_text()).get("runs", {}) if committed.exists() else {}
     for path in sorted(RUNS.glob("*/seed*/result.json")):
         r = json.loads(path.read_text())
         results.setdefault(r["variant"], {})[str(r["seed"])] = r
