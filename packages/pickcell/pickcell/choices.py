@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import enum
 
+from pickcell_core.learning.presets import CRITICS, EXPLORATIONS, LOSSES, PRESETS
+from pickcell_core.task import FAILURE_RULES
+
 
 class Policy(enum.StrEnum):
     """Pick policies that run without a checkpoint."""
@@ -38,36 +41,15 @@ class Actor(enum.StrEnum):
         return {"expert": "expert", "learned": "policy"}[self.value]
 
 
-class Failure(enum.StrEnum):
-    """What a failed attempt does to the wall (pickcell_core.task)."""
-
-    discard = "discard"
-    keep = "keep"
-
-
-class Preset(enum.StrEnum):
-    """Named learner configurations (pickcell_core.learning.presets)."""
-
-    paper = "paper"
-    cpu = "cpu"
+def _choices(name: str, values: tuple[str, ...], doc: str) -> type[enum.StrEnum]:
+    """A StrEnum of the core's own tuple of valid values (one place says what is valid)."""
+    choices = enum.StrEnum(name, {v: v for v in values})
+    choices.__doc__ = doc
+    return choices
 
 
-class Critic(enum.StrEnum):
-    """Q-learning critics."""
-
-    clipped_double_q = "clipped_double_q"
-    double_dqn = "double_dqn"
-
-
-class Exploration(enum.StrEnum):
-    """How a training pick is chosen from the Q map."""
-
-    boltzmann = "boltzmann"
-    epsilon = "epsilon"
-
-
-class Loss(enum.StrEnum):
-    """TD loss."""
-
-    mse = "mse"
-    huber = "huber"
+Failure = _choices("Failure", FAILURE_RULES, "What a failed attempt does to the wall (pickcell_core.task).")
+Preset = _choices("Preset", tuple(PRESETS), "Named learner configurations (pickcell_core.learning.presets).")
+Critic = _choices("Critic", CRITICS, "Q-learning critics.")
+Exploration = _choices("Exploration", EXPLORATIONS, "How a training pick is chosen from the Q map.")
+Loss = _choices("Loss", LOSSES, "TD loss.")

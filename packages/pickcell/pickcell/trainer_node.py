@@ -37,8 +37,8 @@ from pickcell.params import Param, ParameterError, declare_all
 from pickcell.qos import LATCHED, RESULTS
 from pickcell_core.learning import checkpoint
 from pickcell_core.learning.device import DEVICES, resolve_device, seed_everything, set_threads
-from pickcell_core.learning.dql import CRITICS, EXPLORATIONS, LOSSES
 from pickcell_core.learning.evaluate import EVAL_FIRST_SEED
+from pickcell_core.learning.presets import CRITICS, EXPLORATIONS, LOSSES
 from pickcell_core.learning.schedules import LAMBDA2_SCHEDULES
 from pickcell_core.learning.train import RLRun, make_rl_learner
 from pickcell_core.learning.transitions import FRAMES_KEPT, CellTransitions, PickRecord

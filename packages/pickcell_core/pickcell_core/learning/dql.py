@@ -43,13 +43,10 @@ from torch.nn import functional as F
 from pickcell_core.learning import checkpoint
 from pickcell_core.learning.augment import augment_batch
 from pickcell_core.learning.policy import QMapPolicy
+from pickcell_core.learning.presets import CRITICS, EXPLORATIONS, LOSSES
 from pickcell_core.learning.qmap import QMapNet, to_input
 from pickcell_core.learning.replay import Batch, ReplayBuffer
 from pickcell_core.learning.schedules import linear
-
-CRITICS = ("clipped_double_q", "double_dqn")
-EXPLORATIONS = ("boltzmann", "epsilon")
-LOSSES = ("mse", "huber")
 
 
 @dataclass

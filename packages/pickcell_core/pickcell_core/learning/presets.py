@@ -18,6 +18,10 @@ Every value stays overridable: a command-line option given explicitly wins.
 
 from __future__ import annotations
 
+CRITICS = ("clipped_double_q", "double_dqn")
+EXPLORATIONS = ("boltzmann", "epsilon")
+LOSSES = ("mse", "huber")
+
 PRESETS: dict[str, dict] = {
     "paper": {
         "obs_size": 160,
