@@ -304,7 +304,7 @@ def test_transitions_pair_each_result_with_its_frame_and_the_next_one_in_order()
     assert cell.ready() == [] and cell.waiting_for_frame()  # s' not in yet
     cell.add_frame((11, 0), _frame(11))
     cell.add_result(_record(1, 1, 11))
-    cell.add_result(_record(7, 0, 11))  # another episode's: dropped
+    cell.add_result(_record(0, 5, 11))  # an older episode, never started here: dropped
     assert cell.waiting_for_frame() and not cell.complete(2)  # the episode's last result waits for its s'
     first, *rest = cell.ready()
     assert first.first and first.obs[0, 0, 0] == 10 and first.next_obs[0, 0, 0] == 11 and not rest
@@ -327,3 +327,21 @@ def test_transitions_pair_each_result_with_its_frame_and_the_next_one_in_order()
     (cut,) = cell.ready()
     assert cut.first and cut.truncated and not cut.terminated and cut.next_obs[0, 0, 0] == 14
     assert cell.dropped == 1 and not cell.pending
+
+
+def test_transitions_of_an_episode_wait_for_its_start_even_with_both_frames_in():
+    """The cell can answer its first pick before the learner reads the reset's answer."""
+    from pickcell_core.learning.transitions import CellTransitions
+
+    cell = CellTransitions(frames_kept=8)
+    cell.start(1)
+    for frame in (10, 11, 12):
+        cell.add_frame((frame, 0), _frame(frame))
+    cell.add_result(_record(1, 0, 10, parcels_left=0))  # episode 1 ends
+    assert [t.record.episode for t in cell.ready()] == [1]
+    cell.add_result(_record(2, 0, 11))  # episode 2's first result, its reset's answer still on its way
+    assert cell.ready() == [] and len(cell.pending) == 1 and cell.dropped == 0
+    cell.start(2)
+    (first,) = cell.ready()
+    assert first.first and first.record.episode == 2 and first.obs[0, 0, 0] == 11 and first.next_obs[0, 0, 0] == 12
+    assert cell.complete(1) and cell.dropped == 0

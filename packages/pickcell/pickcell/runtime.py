@@ -6,7 +6,7 @@ import sys
 from collections.abc import Callable
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 
 from pickcell.params import ParameterError
@@ -14,16 +14,20 @@ from pickcell.params import ParameterError
 EXIT_BAD_PARAMETERS = 2
 
 
-def run(make_node: Callable[[], Node], threads: int = 1) -> None:
-    """rclpy.init -> node -> spin until Ctrl-C or shutdown -> clean up; a node whose
-    parameters are refused exits with EXIT_BAD_PARAMETERS and the reason on stderr."""
+def run(make_node: Callable[[], Node], threads: int = 1, spin: Callable[[Node, Executor], None] | None = None) -> None:
+    """rclpy.init -> node -> spin (``executor.spin()``, or ``spin(node, executor)``) until
+    Ctrl-C or shutdown -> clean up; a node whose parameters are refused exits with
+    EXIT_BAD_PARAMETERS and the reason on stderr."""
     rclpy.init(args=sys.argv)
     node = None
     try:
         node = make_node()
         executor = MultiThreadedExecutor(num_threads=threads) if threads > 1 else rclpy.executors.SingleThreadedExecutor()
         executor.add_node(node)
-        executor.spin()
+        if spin is None:
+            executor.spin()
+        else:
+            spin(node, executor)
     except ParameterError as err:
         print(f"[ERROR] {err}", file=sys.stderr, flush=True)
         sys.exit(EXIT_BAD_PARAMETERS)

@@ -23,6 +23,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from rclpy.executors import Executor, ShutdownException, TimeoutException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
@@ -41,7 +42,7 @@ from pickcell_core.learning.evaluate import EVAL_FIRST_SEED
 from pickcell_core.learning.presets import CRITICS, EXPLORATIONS, LOSSES
 from pickcell_core.learning.schedules import LAMBDA2_SCHEDULES
 from pickcell_core.learning.train import RLRun, make_rl_learner
-from pickcell_core.learning.transitions import FRAMES_KEPT, CellTransitions, PickRecord
+from pickcell_core.learning.transitions import FRAMES_KEPT, CellTransitions, PickRecord, Transition
 from pickcell_core.sim import constants as C
 from pickcell_core.task import FAILURE_RULES
 from pickcell_interfaces.msg import EpisodeEvent, PickResult
@@ -50,6 +51,9 @@ from pickcell_interfaces.srv import ComputeReward, ResetScene
 ALGORITHMS = ("bc", "dql", "ursfo")
 LAST_FRAME_WAIT_S = 5.0  # an ended episode's last frame (s' of its last step) is waited for this long once nothing else is pending
 RESULTS_LOST_S = 60.0  # an ended episode whose results have not all come by then lost some (e.g. its executor restarted)
+# A wait that returns at once does not see a subscription ready again right after a take
+# (the middleware re-arms it a moment later): the learner polls this long before an update.
+POLL_S = 0.002
 PARAMS = (
     Param("algorithm", "dql", "What to learn", choices=ALGORITHMS),
     Param("out_dir", "runs/trainer", "Checkpoints, metrics.jsonl, TensorBoard events; a run resumes from here"),
@@ -163,6 +167,7 @@ class TrainerNode(Node):
         self.exit_code: int | None = None  # set by a callback that must stop the run
         self.bar = tqdm(total=p["steps"], initial=self.learner.step, unit="step", desc=p["algorithm"])
         self.publish_weights()
+        self.turn = 0  # the cell whose transition goes first next time (see ``spin``)
         self.create_timer(0.05, self.drive)
 
     def meta(self) -> dict:
@@ -209,7 +214,6 @@ class TrainerNode(Node):
             raise SystemExit(self.exit_code)
         if self.learner.step >= self.p["steps"]:
             self.finish()
-            return
         self.send_schedules()
         for c, cell in enumerate(self.cells):
             if cell.idle() and not cell.resetting and self.resets[c].service_is_ready() and self.policy_listens(c):
@@ -236,7 +240,6 @@ class TrainerNode(Node):
         cell.seeds[answer.episode] = cell.seed
         cell.transitions.start(answer.episode)
         self.get_logger().info(f"/cell_{c}: episode {answer.episode} started (seed {cell.seed})")
-        self.process(c)
 
     def on_episode(self, c: int, msg: EpisodeEvent) -> None:
         cell = self.cells[c]
@@ -251,7 +254,6 @@ class TrainerNode(Node):
             self.get_logger().warning(f"dropped a /cell_{c} frame: {err}")
             return
         self.cells[c].transitions.add_frame((msg.header.stamp.sec, msg.header.stamp.nanosec), frame.copy())
-        self.process(c)
 
     def on_result(self, c: int, msg: PickResult) -> None:
         if msg.outcome != PickResult.REJECTED:
@@ -259,31 +261,67 @@ class TrainerNode(Node):
             outcome = OUTCOME_NAMES.get(msg.outcome, "unknown")
             record = PickRecord(msg.episode, msg.step, stamp, (msg.row, msg.col), msg.task_reward, outcome, msg.parcels_left, msg)
             self.cells[c].transitions.add_result(record)
-            self.process(c)
 
-    def process(self, c: int) -> None:
-        """Feed the cell's transitions whose s' has arrived to the run."""
+    # --- learning between callbacks
+    def spin(self, executor: Executor) -> None:
+        """Spin, learning between callbacks: every message that is there is read first (so
+        results and frames never wait behind updates, and a cell starts its next episode while
+        the learner works through the last), then one transition goes to the learner; with
+        none to learn, wait for the next callback."""
+        if self.p["algorithm"] == "bc":
+            executor.spin()
+            return
+        waiting = False
+        while True:
+            try:
+                handler, _, _ = executor.wait_for_ready_callbacks(timeout_sec=0.1 if waiting else POLL_S)
+            except TimeoutException:
+                waiting = self.learner.step >= self.p["steps"] or not self.learn_next()
+                continue
+            except ShutdownException:
+                return
+            waiting = False
+            handler()
+            if handler.exception() is not None:
+                raise handler.exception()
+
+    def learn_next(self) -> bool:
+        """Feed the next ready transition, the cells in turn, to the run; False if none was ready."""
+        step = self.next_transition()
+        if step is not None:
+            self.learn(*step)
+        return step is not None
+
+    def next_transition(self) -> tuple[int, Transition] | None:
+        """The next cell's (in turn) next transition whose s' has arrived; None if none."""
+        for _ in self.cells:
+            c, self.turn = self.turn, (self.turn + 1) % len(self.cells)
+            transitions = self.cells[c].transitions
+            dropped = transitions.dropped
+            ready = transitions.ready(limit=1)
+            if transitions.dropped > dropped:
+                self.dropped += transitions.dropped - dropped
+                self.get_logger().warning(f"/cell_{c}: a frame was lost; {self.dropped} transitions dropped")
+            if ready:
+                return c, ready[0]
+        return None
+
+    def learn(self, c: int, t: Transition) -> None:
+        """One transition of cell ``c`` into the run (replay, an update when due, checkpoints)."""
         cell = self.cells[c]
-        dropped = cell.transitions.dropped
-        for t in cell.transitions.ready(limit=self.p["steps"] - self.learner.step):
-            if t.first:
-                self.run.start_episode(t.obs, c)
-                cell.picked = 0
-            self.run.step(t.pixel, t.reward, t.next_obs, t.terminated, t.truncated, t.outcome, c)
-            self.bar.update()
-            cell.picked += t.outcome == "success"
-            if t.last:
-                self.get_logger().info(
-                    f"/cell_{c}: episode {t.record.episode} learned from ({t.record.step + 1} steps, {cell.picked} picked)"
-                )
-                self.run.end_episode(cell.picked, cell.seeds.pop(t.record.episode, -1), c)
-                self.bar.set_postfix(picked=cell.picked, eps=f"{self.learner.epsilon():.2f}")
-            self.log_reward(c, t.obs, t.record.source, t.next_obs)
-            if self.learner.step % self.p["sync_every"] == 0:
-                self.publish_weights()
-        if cell.transitions.dropped > dropped:
-            self.dropped += cell.transitions.dropped - dropped
-            self.get_logger().warning(f"/cell_{c}: a frame was lost; {self.dropped} transitions dropped")
+        if t.first:
+            self.run.start_episode(t.obs, c)
+            cell.picked = 0
+        self.run.step(t.pixel, t.reward, t.next_obs, t.terminated, t.truncated, t.outcome, c)
+        self.bar.update()
+        cell.picked += t.outcome == "success"
+        if t.last:
+            self.get_logger().info(f"/cell_{c}: episode {t.record.episode} learned from ({t.record.step + 1} steps, {cell.picked} picked)")
+            self.run.end_episode(cell.picked, cell.seeds.pop(t.record.episode, -1), c)
+            self.bar.set_postfix(picked=cell.picked, eps=f"{self.learner.epsilon():.2f}")
+        self.log_reward(c, t.obs, t.record.source, t.next_obs)
+        if self.learner.step % self.p["sync_every"] == 0:
+            self.publish_weights()
 
     def log_reward(self, c: int, s: np.ndarray, result: PickResult, s_next: np.ndarray) -> None:
         """Ask the cell's reward service for (f, style, r_tot) of a transition; log it."""
@@ -336,4 +374,4 @@ class TrainerNode(Node):
 
 def main() -> None:
     """ros2 run pickcell trainer"""
-    runtime.run(TrainerNode)
+    runtime.run(TrainerNode, spin=TrainerNode.spin)

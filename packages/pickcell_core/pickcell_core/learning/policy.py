@@ -54,7 +54,7 @@ class QMapPolicy:
 
     def q_values(self, obs: np.ndarray) -> np.ndarray:
         """(H, W) values of one (H, W, 3) uint8 observation (the smaller of two critics')."""
-        x = to_input(torch.as_tensor(obs, device=self.device).unsqueeze(0))
+        x = to_input(torch.as_tensor(np.array(obs, dtype=np.uint8), device=self.device).unsqueeze(0))  # a copy: obs may be read-only
         with torch.no_grad():
             q = torch.stack([net(x)[0] for net in self.nets]).amin(0)
         return q.float().cpu().numpy()

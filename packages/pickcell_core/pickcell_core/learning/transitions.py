@@ -3,8 +3,10 @@ graph, paired into (s, a, f, s', terminated, truncated).
 
 A pick result names the stamp of the frame its pixel was chosen on (s); s' is the first
 frame after it. Results wait until their s' has arrived; a result whose s is no longer kept
-(or was never received) is dropped and counted. Results of another episode than the one
-started are dropped. Pure Python: the trainer node feeds it from its subscriptions.
+(or was never received) is dropped and counted. Results of an episode whose start has not
+been seen yet (the cell can answer its first pick before the learner reads the reset's
+answer) wait for it; those of episodes older than every one started are dropped. Pure
+Python: the trainer node feeds it from its subscriptions.
 """
 
 from __future__ import annotations
@@ -110,17 +112,20 @@ class CellTransitions:
 
     def ready(self, limit: int | None = None) -> list[Transition]:
         """The transitions whose s' has arrived, in order (at most ``limit``); lost ones are
-        counted in ``dropped``."""
-        out = []
-        while self.pending and (limit is None or len(out) < limit):
-            record = self.pending[0]
+        counted in ``dropped``. Results of an episode not started yet are left waiting."""
+        out, i = [], 0
+        while i < len(self.pending) and (limit is None or len(out) < limit):
+            record = self.pending[i]
             if record.episode not in self.episodes:
-                self.pending.pop(0)
+                if self.episode is None or record.episode > self.episode:
+                    i += 1  # its episode's start (the reset's answer) is not in yet
+                else:
+                    del self.pending[i]  # an episode older than the newest, never started here
                 continue
             later = [k for k in self.frames if k > record.frame]
             if not later:
                 break  # s' is not in yet
-            self.pending.pop(0)
+            del self.pending[i]
             if record.frame not in self.frames:
                 self.dropped += 1
                 continue
