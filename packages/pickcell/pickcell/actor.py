@@ -3,9 +3,10 @@
 An actor collects the image parts it needs (and the parcel poses, if it needs them)
 of each new frame, all with one stamp; once a frame is complete while an episode runs,
 it asks ``choose`` for a pixel and sends one goal carrying that stamp. Images of the
-wrong size or encoding are logged and dropped. Started (or restarted) during an episode
-and given no frame, it asks the camera for one, and so picks up the episode where it
-stands.
+wrong size or encoding are logged and dropped. A frame that came while no episode ran (the
+last one of an episode) is not acted on, in the next episode either. Started (or restarted)
+during an episode and given no frame to act on, it asks the camera for one, and so picks up
+the episode where it stands.
 """
 
 from __future__ import annotations
@@ -43,15 +44,18 @@ class ActorNode(Node):
         self.params = declare_all(self, params)
         self.obs_size, self.parts = self.params["obs_size"], set(parts)
         self.frames: dict[tuple[int, int], dict] = {}  # stamp -> parts received so far
+        self.between: set[tuple[int, int]] = set()  # stamps of frames that came while no episode ran
         self.episode: EpisodeEvent | None = None
         self.acted_on: tuple[int, int] | None = None
+        # Subscribed first, so that an episode's end is read before a frame that came with it
+        # (callbacks ready together run in the order their subscriptions were made).
+        self.create_subscription(EpisodeEvent, "episode", self.on_episode, LATCHED)
         for part in self.parts & IMAGE_INPUTS.keys():
             topic, encoding = IMAGE_INPUTS[part]
             callback = functools.partial(self.on_image, part=part, encoding=encoding)
             self.create_subscription(Image, topic, callback, qos_profile_sensor_data)
         if "poses" in self.parts:
             self.create_subscription(ParcelPoses, "parcel_poses", self.on_poses, QoSProfile(depth=5))
-        self.create_subscription(EpisodeEvent, "episode", self.on_episode, LATCHED)
         self.pick_client = ActionClient(self, ExecutePick, "execute_pick")
         self.capture_client = self.create_client(Trigger, "camera/capture")
         self.asked_for_frame = False
@@ -63,11 +67,13 @@ class ActorNode(Node):
         raise NotImplementedError
 
     def on_timer(self) -> None:
-        """If an episode has run for a second and no frame came (this actor was restarted
-        mid-episode), ask the camera for one; retry acting meanwhile."""
+        """If an episode has run for a second and no frame to act on came (this actor was
+        restarted mid-episode, or the episode's first frame beat its start event), ask the
+        camera for one, once an episode; retry acting meanwhile."""
         running = self.episode is not None and self.episode.event == EpisodeEvent.STARTED
         waited = running and time.monotonic() - self.episode_seen_s > FRESH_FRAME_AFTER_S
-        if not self.asked_for_frame and not self.frames and waited and self.capture_client.service_is_ready():
+        nothing = not self.frames or max(self.frames) in self.between
+        if not self.asked_for_frame and nothing and waited and self.capture_client.service_is_ready():
             self.asked_for_frame = True
             self.capture_client.call_async(Trigger.Request())
         self.act()
@@ -85,13 +91,17 @@ class ActorNode(Node):
 
     def on_episode(self, msg: EpisodeEvent) -> None:
         self.episode, self.episode_seen_s = msg, time.monotonic()
+        self.asked_for_frame = False
         self.act()
 
     def add_part(self, stamp, part: str, value) -> None:
         key = (stamp.sec, stamp.nanosec)
         self.frames.setdefault(key, {})[part] = value
+        if self.episode is None or self.episode.event != EpisodeEvent.STARTED:
+            self.between.add(key)
         for old in [k for k in self.frames if k < key]:
             del self.frames[old]
+        self.between &= self.frames.keys()
         self.act()
 
     def act(self) -> None:
@@ -101,7 +111,7 @@ class ActorNode(Node):
             return
         key = max(self.frames)
         parts = self.frames[key]
-        if key == self.acted_on or not self.parts <= parts.keys() or not self.pick_client.server_is_ready():
+        if key == self.acted_on or key in self.between or not self.parts <= parts.keys() or not self.pick_client.server_is_ready():
             return
         pixel = self.choose(key, parts)
         if pixel is None:

@@ -17,7 +17,7 @@ import threading
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point
 from rclpy.action import ActionServer
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException, ShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Image, JointState
@@ -81,7 +81,7 @@ class ExecutorNode(Node):
         self.depth_sub = self.io_node.create_subscription(Image, "camera/depth/image_raw", self.on_depth, qos_profile_sensor_data)
         self.io_executor = SingleThreadedExecutor(context=self.context)
         self.io_executor.add_node(self.io_node)
-        self.io_thread = threading.Thread(target=self.io_executor.spin, daemon=True)
+        self.io_thread = threading.Thread(target=self.spin_io, name="camera_io", daemon=True)
         self.io_thread.start()
         self.get_logger().info("executor up: waiting for reset_scene")
 
@@ -105,6 +105,7 @@ class ExecutorNode(Node):
             response.success, response.message = False, str(err)
             return response
         with self.lock:
+            self.rendered.wait(timeout=self.capture_timeout_s)  # the last episode's last frame goes out before this one starts
             self.cell.reset(request.seed, mode, capture=False, failure=self.failure)
             self.episode_counter += 1
             self.publish_episode(EpisodeEvent.STARTED)  # before the first frame, so recorders catch it
@@ -137,16 +138,17 @@ class ExecutorNode(Node):
                 goal_handle.publish_feedback(ExecutePick.Feedback(waypoint=waypoint))
                 self.publish_joints()
 
-            # The next frame is rendered while the arm finishes its motion out of view;
-            # after an attempt that can end the episode, with its end (no actor acts on it).
+            # The next frame is rendered while the arm finishes its motion out of view; after
+            # an attempt that can end the episode, after the end is announced (so that no
+            # actor acts on the last frame: the trainer still takes it as the last s').
             last = may_be_last_attempt(len(self.cell.episode.attempts), len(self.cell.world.parcels))
             attempt = self.cell.pick((int(goal.row), int(goal.col)), feedback, self.latest_xyz, None if last else self.capture)
-            if last:
-                self.capture()
             self.publish_joints()
             self.result_pub.publish(self.result_msg(attempt, goal.frame_stamp))
             if self.cell.done:
                 self.publish_episode(EpisodeEvent.ENDED)
+            if last:
+                self.capture()
         goal_handle.succeed()
         r = attempt.result
         return ExecutePick.Result(
@@ -242,9 +244,17 @@ class ExecutorNode(Node):
             done=self.cell.done,
         )
 
+    def spin_io(self) -> None:
+        """The camera-side thread: spin until the node or the process shuts down."""
+        try:
+            self.io_executor.spin()
+        except (ExternalShutdownException, ShutdownException):
+            pass  # Ctrl-C or shutdown: destroy_node ends the thread
+
     def destroy_node(self) -> None:
         """Stop the camera-side thread, then this node."""
-        self.io_executor.shutdown()
+        self.io_executor.shutdown(timeout_sec=1.0)
+        self.io_thread.join(timeout=1.0)
         self.io_node.destroy_node()
         super().destroy_node()
 
