@@ -10,8 +10,10 @@ in-process training. The cells' ``policy`` nodes act with the trainer's newest w
 ``sync_every`` steps) and its epsilon (set as their parameter); for ursfo the
 ``discriminator`` node gets new weights too, each cell's reward node gets lambda2, and
 the trainer logs the reward service's (f, style, r_tot) of each transition. The learner
-itself recomputes r_tot with its current D for every minibatch. The trainer exits when
-``steps`` environment steps are done, after a last checkpoint.
+itself recomputes r_tot with its current D for every minibatch. The trainer spins itself
+(``spin``): it reads every message that is there, then learns from one transition, so that
+results never queue behind updates. It exits when ``steps`` environment steps are done, after
+a last checkpoint.
 
 bc: trains on the bags in ``demos`` for ``steps`` updates, announcing each checkpoint on
 ``policy/weights`` so that a running policy node picks it up.
