@@ -246,6 +246,33 @@ def test_checkpoint_of_another_shape_or_algorithm_is_refused_with_what_differs(t
     assert meta["algorithm"] == "bc" and meta["network"] == {"network": "resnet43_8s", "width": 0.125, "in_channels": 3}
 
 
+def test_an_unreadable_checkpoint_is_refused_with_a_value_error_naming_it(tmp_path):
+    """What a node's weights topic or a user may point at: truncated, random bytes, JSON that is
+    not an object, a path too long for the file system. One ValueError each, nothing else."""
+    from pickcell_core.learning.policy import QMapPolicy
+
+    good = checkpoint.save(tmp_path / "good", *BC(BCConfig(width=0.125), CPU).state())
+    cases = {}
+    for name, tensors, meta in (
+        ("truncated", good.read_bytes()[:500], None),
+        ("random", np.random.default_rng(0).bytes(4096), None),
+        ("meta_list", good.read_bytes(), "[]"),
+        ("meta_bytes", good.read_bytes(), b"\xff\xfe\x00"),
+    ):
+        path = tmp_path / f"{name}.safetensors"
+        path.write_bytes(tensors)
+        sidecar = good.with_suffix(".json").read_text() if meta is None else meta
+        (path.with_suffix(".json").write_bytes if isinstance(sidecar, bytes) else path.with_suffix(".json").write_text)(sidecar)
+        cases[name] = path
+    cases["too_long"] = tmp_path / ("x" * 100_000 + ".safetensors")
+    for path in cases.values():
+        with pytest.raises(checkpoint.CheckpointReadError, match=r"cannot be read|not a JSON object"):
+            checkpoint.load(path)
+        with pytest.raises(ValueError):
+            QMapPolicy.from_checkpoint(path, CPU)
+    assert checkpoint.load(good)[1]["algorithm"] == "bc"
+
+
 def test_ursfo_checkpoint_carries_the_discriminator(tmp_path):
     cfg = URSfOConfig(width=0.125, lambda2_horizon_steps=10)
     a = URSfO(cfg, 32, CPU)

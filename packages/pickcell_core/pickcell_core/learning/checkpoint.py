@@ -15,6 +15,7 @@ import tempfile
 from pathlib import Path
 
 import torch
+from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
 SUFFIX = ".safetensors"
@@ -22,6 +23,10 @@ SUFFIX = ".safetensors"
 
 class CheckpointMismatchError(ValueError):
     """A checkpoint does not fit what it is loaded into."""
+
+
+class CheckpointReadError(ValueError):
+    """A checkpoint that cannot be read: truncated, not safetensors, metadata not a JSON object."""
 
 
 def _atomic_write(path: Path, write) -> None:
@@ -47,15 +52,24 @@ def save(path: Path, tensors: dict[str, torch.Tensor], meta: dict) -> Path:
 
 
 def load(path: Path, device: str | torch.device = "cpu") -> tuple[dict[str, torch.Tensor], dict]:
-    """(tensors, metadata) of a checkpoint; FileNotFoundError naming what is missing."""
+    """(tensors, metadata) of a checkpoint; FileNotFoundError naming what is missing,
+    CheckpointReadError (a ValueError) for a file that cannot be read."""
     path = Path(path)
     if path.suffix != SUFFIX:
         path = path.with_suffix(SUFFIX)
     meta_path = path.with_suffix(".json")
-    for p in (path, meta_path):
-        if not p.is_file():
-            raise FileNotFoundError(f"checkpoint file {p} does not exist")
-    return load_file(str(path), device=str(device)), json.loads(meta_path.read_text())
+    try:
+        for p in (path, meta_path):
+            if not p.is_file():
+                raise FileNotFoundError(f"checkpoint file {p} does not exist")
+        tensors, meta = load_file(str(path), device=str(device)), json.loads(meta_path.read_text())
+    except FileNotFoundError:
+        raise
+    except (SafetensorError, OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise CheckpointReadError(f"checkpoint {str(path)[:200]} cannot be read: {err}") from err
+    if not isinstance(meta, dict):
+        raise CheckpointReadError(f"checkpoint {path}: its metadata {meta_path.name} is not a JSON object")
+    return tensors, meta
 
 
 def check_compatible(meta: dict, algorithm: str | tuple[str, ...] | None, shape: dict) -> None:
