@@ -39,4 +39,5 @@
     checkpoint_every: 10000                 # Steps between checkpoints
     sync_every: 50                          # Steps between weight announcements to the policy (and discriminator) nodes
     torch_threads: 0                        # torch intra-op threads of the learner (0: every core; cells overlap its updates)
+    share_cores: true                       # dql/ursfo: the learner takes one torch thread fewer for each cell that is playing
     device: auto                            # Where the learner runs (auto: CUDA when present)

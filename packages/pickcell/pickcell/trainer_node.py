@@ -25,6 +25,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import torch
 from rclpy.executors import Executor, ShutdownException, TimeoutException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -94,6 +95,7 @@ PARAMS = (
     Param("checkpoint_every", 10_000, "Steps between checkpoints", 1, 10**9),
     Param("sync_every", 50, "Steps between weight announcements to the policy (and discriminator) nodes", 1, 10**9),
     Param("torch_threads", 0, "Torch intra-op threads of the learner (0: every core)", 0, 256),
+    Param("share_cores", True, "dql/ursfo: the learner takes one torch thread fewer for each cell that is playing"),
     Param("device", "auto", "Where the learner runs (auto: CUDA when present)", choices=DEVICES),
 )
 
@@ -110,6 +112,10 @@ class CellStream:
         self.ended = False
         self.ended_s = 0.0  # when the episode's end was seen (monotonic)
         self.attempts = 0  # attempts of the ended episode (its end event's)
+
+    def playing(self) -> bool:
+        """Its reset was asked for, or its episode runs: its processes are busy."""
+        return self.resetting or (self.transitions.episode is not None and not self.ended)
 
     def idle(self) -> bool:
         """No episode, or it ended and every one of its results (its end event says how many;
@@ -137,6 +143,7 @@ class TrainerNode(Node):
         self.out_dir = Path(p["out_dir"])
         seed_everything(p["seed"])
         set_threads(p["torch_threads"])
+        self.threads = torch.get_num_threads()
         device = resolve_device(p["device"])
         if p["algorithm"] == "bc":
             self.weights_pub = self.create_publisher(String, "policy/weights", LATCHED)
@@ -211,12 +218,17 @@ class TrainerNode(Node):
 
     # --- episodes
     def drive(self) -> None:
-        """Start an episode on every idle cell while steps remain; finish when done."""
+        """Start an episode on every idle cell while steps remain and at most an episode's
+        results, of all cells together, wait for the learner (so the weights the cells act
+        with stay close to the learner's, and a slow learner is not buried in cells that run
+        ahead of it); finish when done."""
         if self.exit_code is not None:
             raise SystemExit(self.exit_code)
         if self.learner.step >= self.p["steps"]:
             self.finish()
         self.send_schedules()
+        if sum(len(cell.transitions.pending) for cell in self.cells) > C.ATTEMPTS_PER_EPISODE:
+            return  # the cells together run at most an episode ahead of the learner
         for c, cell in enumerate(self.cells):
             if cell.idle() and not cell.resetting and self.resets[c].service_is_ready() and self.policy_listens(c):
                 self.start_episode(c)
@@ -311,6 +323,7 @@ class TrainerNode(Node):
     def learn(self, c: int, t: Transition) -> None:
         """One transition of cell ``c`` into the run (replay, an update when due, checkpoints)."""
         cell = self.cells[c]
+        self.share_cores()
         if t.first:
             self.run.start_episode(t.obs, c)
             cell.picked = 0
@@ -324,6 +337,15 @@ class TrainerNode(Node):
         self.log_reward(c, t.obs, t.record.source, t.next_obs)
         if self.learner.step % self.p["sync_every"] == 0:
             self.publish_weights()
+
+    def share_cores(self) -> None:
+        """Leave a core to each cell that is playing: an update's threads meet at a barrier
+        after every layer, and one that shares its core with a cell's process waits a whole
+        time slice there (a 0.2 s update took 2-3 s); with one thread fewer it runs on."""
+        if self.p["share_cores"]:
+            threads = max(1, self.threads - sum(cell.playing() for cell in self.cells))
+            if threads != torch.get_num_threads():
+                torch.set_num_threads(threads)
 
     def log_reward(self, c: int, s: np.ndarray, result: PickResult, s_next: np.ndarray) -> None:
         """Ask the cell's reward service for (f, style, r_tot) of a transition; log it."""
