@@ -10,18 +10,23 @@ import subprocess
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Pose
 from rclpy.action import ActionClient, get_action_names_and_types
+from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Image
+from std_msgs.msg import Header
 
 from pickcell import bringup
+from pickcell.conversions import image_msg
 from pickcell.qos import LATCHED
 from pickcell_core.data.bags import pickcell_typestore, read_messages
 from pickcell_core.episode import run_episode
 from pickcell_core.sim.cell import PickingCell
 from pickcell_interfaces.action import ExecutePick
-from pickcell_interfaces.msg import EpisodeEvent, PickResult
+from pickcell_interfaces.msg import EpisodeEvent, ParcelPoses, PickResult
 from pickcell_interfaces.srv import ResetScene
 
 from .conftest import BIN, free_domain_id, spin_until
@@ -43,6 +48,7 @@ EXPECTED_SERVICES = {
     f"{NS}/reset_scene": "pickcell_interfaces/srv/ResetScene",
     f"{NS}/camera/render_scene": "pickcell_interfaces/srv/RenderScene",
     f"{NS}/camera/capture": "std_srvs/srv/Trigger",
+    f"{NS}/capture_frame": "std_srvs/srv/Trigger",
     f"{NS}/compute_reward": "pickcell_interfaces/srv/ComputeReward",
 }
 
@@ -115,12 +121,10 @@ def test_expert_episode_through_the_graph_matches_in_process_and_is_recorded(gra
 
 def latest_frame_stamp(probe) -> Time:
     got = []
-    from rclpy.qos import qos_profile_sensor_data
-
     sub = probe.create_subscription(Image, f"{NS}/camera/depth/image_raw", got.append, qos_profile_sensor_data)
     from std_srvs.srv import Trigger
 
-    client = probe.create_client(Trigger, f"{NS}/camera/capture")
+    client = probe.create_client(Trigger, f"{NS}/capture_frame")
     spin_until(probe, client.service_is_ready)
     future = client.call_async(Trigger.Request())
     spin_until(probe, lambda: future.done() and got)
@@ -162,8 +166,6 @@ def test_bad_goals_are_rejected_with_a_reason_and_nothing_moves(graph):
 
 def test_bad_image_on_the_actor_input_is_logged_and_dropped(graph):
     g, probe = graph
-    from rclpy.qos import qos_profile_sensor_data
-
     pub = probe.create_publisher(Image, f"{NS}/camera/color/image_raw", qos_profile_sensor_data)
     expert = g.find(0, "expert")
     bad = (
@@ -199,6 +201,48 @@ def test_killed_actor_leaves_the_cell_running_and_a_restarted_one_continues(grap
     steps = [r.step for r in results if r.episode == episode]
     assert steps == list(range(42)) and done_before < 42  # continued, nothing repeated or lost
     assert results[-1].picked >= 41
+
+
+def test_future_stamps_bad_poses_and_unrequested_frames_are_refused_and_the_episode_goes_on(graph):
+    g, probe = graph
+    expert, executor = g.find(0, "expert"), g.find(0, "executor")
+    results = []
+    probe.create_subscription(PickResult, f"{NS}/pick_result", results.append, 100)
+    parts = ("color", "depth", "segmentation")
+    pubs = {part: probe.create_publisher(Image, f"{NS}/camera/{part}/image_raw", qos_profile_sensor_data) for part in parts}
+    poses_pub = probe.create_publisher(ParcelPoses, f"{NS}/parcel_poses", 5)
+    os.kill(expert.popen.pid, signal.SIGSTOP)  # the actor must not act meanwhile
+    try:
+        episode = reset(probe, seed=8)
+        now = probe.get_clock().now().to_msg()  # a depth frame the executor never asked for
+        unrequested = image_msg(np.full((160, 160), 0.5, np.float32), "32FC1", Header(stamp=now))
+        for _ in range(3):
+            pubs["depth"].publish(unrequested)
+            spin_until(probe, lambda: True)
+        r = send_goal(probe, 80.0, 80.0, now)
+        assert r.outcome == PickResult.REJECTED and "stale frame" in r.message and r.parcels_left == 42
+    finally:
+        os.kill(expert.popen.pid, signal.SIGCONT)
+    far = Header(stamp=Time(sec=2**31 - 1))  # a frame from 2038 on every input, and poses short of one
+    poisoned = [
+        (pubs["color"], image_msg(np.zeros((160, 160, 3), np.uint8), "rgb8", far)),
+        (pubs["depth"], image_msg(np.full((160, 160), 0.5, np.float32), "32FC1", far)),
+        (pubs["segmentation"], image_msg(np.zeros((160, 160), np.int32), "32SC1", far)),
+    ]
+    short = ParcelPoses(header=Header(stamp=now), ids=[1, 2], poses=[Pose()])
+
+    def logged() -> bool:
+        for pub, msg in poisoned:
+            pub.publish(msg)
+        poses_pub.publish(short)
+        text = expert.log_path.read_text()
+        return "ahead of this node's clock" in text and "2 ids and 1 poses" in text and "ahead of" in executor.log_path.read_text()
+
+    spin_until(probe, logged, graph=g)
+    spin_until(probe, lambda: len([r for r in results if r.episode == episode]) >= 42, 300, g)
+    mine = [r for r in results if r.episode == episode]
+    assert [r.step for r in mine] == list(range(42)) and mine[-1].picked >= 41
+    assert expert.popen.poll() is None and executor.popen.poll() is None
 
 
 def test_unknown_or_out_of_range_parameter_stops_the_node_with_its_name(tmp_path):

@@ -2,11 +2,15 @@
 
 An actor collects the image parts it needs (and the parcel poses, if it needs them)
 of each new frame, all with one stamp; once a frame is complete while an episode runs,
-it asks ``choose`` for a pixel and sends one goal carrying that stamp. Images of the
-wrong size or encoding are logged and dropped. A frame that came while no episode ran (the
-last one of an episode) is not acted on, in the next episode either. Started (or restarted)
-during an episode and given no frame to act on, it asks the camera for one, and so picks up
-the episode where it stands.
+it asks ``choose`` for a pixel and sends one goal carrying that stamp: for the newest
+complete frame it has not acted on (the last few frames are kept, so that a stray part
+with a newer stamp does not hide the real frame; a frame whose goal the executor refused
+is not tried again, and with nothing left to act on the actor asks for a fresh one). Images of the
+wrong size or encoding, parcel poses that do not match their ids or are not finite, and
+anything stamped ahead of this node's clock are logged and dropped. A frame that came while
+no episode ran (the last one of an episode) is not acted on, in the next episode either.
+Started (or restarted) during an episode and given no frame to act on, it asks the executor
+for one (``capture_frame``), and so picks up the episode where it stands.
 """
 
 from __future__ import annotations
@@ -20,13 +24,14 @@ from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import Image
 from std_srvs.srv import Trigger
 
-from pickcell.conversions import image_array, pose_arrays
+from pickcell.conversions import check_stamp, image_array, parcel_poses
 from pickcell.params import Param, declare_all
 from pickcell.qos import LATCHED
 from pickcell_interfaces.action import ExecutePick
 from pickcell_interfaces.msg import EpisodeEvent, ParcelPoses
 
-FRESH_FRAME_AFTER_S = 1.0
+FRESH_FRAME_AFTER_S = 1.0  # an episode without a frame to act on this long: ask for one (at most this often)
+FRAMES_KEPT = 4  # the newest stamps whose parts are kept
 OBS_SIZE = Param("obs_size", 160, "Side of the square observation, pixels (as the camera's)", 16, 1024)
 IMAGE_INPUTS = {
     "rgb": ("camera/color/image_raw", "rgb8"),
@@ -43,10 +48,10 @@ class ActorNode(Node):
         super().__init__(name)
         self.params = declare_all(self, params)
         self.obs_size, self.parts = self.params["obs_size"], set(parts)
-        self.frames: dict[tuple[int, int], dict] = {}  # stamp -> parts received so far
+        self.frames: dict[tuple[int, int], dict] = {}  # stamp -> parts received so far (the newest FRAMES_KEPT)
         self.between: set[tuple[int, int]] = set()  # stamps of frames that came while no episode ran
+        self.tried: set[tuple[int, int]] = set()  # stamps of frames a goal was sent for
         self.episode: EpisodeEvent | None = None
-        self.acted_on: tuple[int, int] | None = None
         # Subscribed first, so that an episode's end is read before a frame that came with it
         # (callbacks ready together run in the order their subscriptions were made).
         self.create_subscription(EpisodeEvent, "episode", self.on_episode, LATCHED)
@@ -57,9 +62,9 @@ class ActorNode(Node):
         if "poses" in self.parts:
             self.create_subscription(ParcelPoses, "parcel_poses", self.on_poses, QoSProfile(depth=5))
         self.pick_client = ActionClient(self, ExecutePick, "execute_pick")
-        self.capture_client = self.create_client(Trigger, "camera/capture")
-        self.asked_for_frame = False
-        self.episode_seen_s = 0.0  # when the latest episode event came in
+        self.capture_client = self.create_client(Trigger, "capture_frame")
+        self.in_flight = False  # a goal is on its way or running
+        self.last_progress_s = 0.0  # when the episode began, a goal ended or a frame was asked for (monotonic)
         self.create_timer(0.25, self.on_timer)
 
     def choose(self, stamp: tuple[int, int], parts: dict) -> tuple[int, int] | None:
@@ -67,19 +72,19 @@ class ActorNode(Node):
         raise NotImplementedError
 
     def on_timer(self) -> None:
-        """If an episode has run for a second and no frame to act on came (this actor was
-        restarted mid-episode, or the episode's first frame beat its start event), ask the
-        camera for one, once an episode; retry acting meanwhile."""
+        """If an episode runs and for a second no goal ran and no frame to act on came (this
+        actor was restarted mid-episode, the episode's first frame beat its start event, or
+        the executor refused the last goal), ask the executor for a fresh frame; act."""
         running = self.episode is not None and self.episode.event == EpisodeEvent.STARTED
-        waited = running and time.monotonic() - self.episode_seen_s > FRESH_FRAME_AFTER_S
-        nothing = not self.frames or max(self.frames) in self.between
-        if not self.asked_for_frame and nothing and waited and self.capture_client.service_is_ready():
-            self.asked_for_frame = True
+        stalled = running and not self.in_flight and time.monotonic() - self.last_progress_s > FRESH_FRAME_AFTER_S
+        if stalled and self.actable() is None and self.capture_client.service_is_ready():
+            self.last_progress_s = time.monotonic()
             self.capture_client.call_async(Trigger.Request())
         self.act()
 
     def on_image(self, msg: Image, part: str, encoding: str) -> None:
         try:
+            check_stamp(msg.header.stamp, self.get_clock().now().nanoseconds)
             array = image_array(msg, encoding, self.obs_size)
         except ValueError as err:
             self.get_logger().warning(f"dropped {part} image: {err}")
@@ -87,11 +92,16 @@ class ActorNode(Node):
         self.add_part(msg.header.stamp, part, array)
 
     def on_poses(self, msg: ParcelPoses) -> None:
-        self.add_part(msg.header.stamp, "poses", {i: pose_arrays(p) for i, p in zip(msg.ids, msg.poses, strict=True)})
+        try:
+            check_stamp(msg.header.stamp, self.get_clock().now().nanoseconds)
+            poses = parcel_poses(msg)
+        except ValueError as err:
+            self.get_logger().warning(f"dropped parcel poses: {err}")
+            return
+        self.add_part(msg.header.stamp, "poses", poses)
 
     def on_episode(self, msg: EpisodeEvent) -> None:
-        self.episode, self.episode_seen_s = msg, time.monotonic()
-        self.asked_for_frame = False
+        self.episode, self.last_progress_s = msg, time.monotonic()
         self.act()
 
     def add_part(self, stamp, part: str, value) -> None:
@@ -99,24 +109,30 @@ class ActorNode(Node):
         self.frames.setdefault(key, {})[part] = value
         if self.episode is None or self.episode.event != EpisodeEvent.STARTED:
             self.between.add(key)
-        for old in [k for k in self.frames if k < key]:
+        for old in sorted(self.frames)[:-FRAMES_KEPT]:
             del self.frames[old]
         self.between &= self.frames.keys()
+        self.tried &= self.frames.keys()
         self.act()
 
+    def actable(self) -> tuple[int, int] | None:
+        """The newest complete frame of the running episode not acted on yet, if any."""
+        ready = [k for k, parts in self.frames.items() if self.parts <= parts.keys() and k not in self.between | self.tried]
+        return max(ready, default=None)
+
     def act(self) -> None:
-        """Send a goal for the newest complete frame, once, while an episode runs (a new
-        frame comes only once the arm is out of view, i.e. after the last pick)."""
-        if self.episode is None or self.episode.event != EpisodeEvent.STARTED or not self.frames:
+        """Send a goal for the newest complete frame not acted on, while an episode runs and
+        no goal is running (a new frame comes only once the arm is out of view, i.e. after
+        the last pick)."""
+        running = self.episode is not None and self.episode.event == EpisodeEvent.STARTED
+        key = self.actable() if running and not self.in_flight else None
+        if key is None or not self.pick_client.server_is_ready():
             return
-        key = max(self.frames)
-        parts = self.frames[key]
-        if key == self.acted_on or key in self.between or not self.parts <= parts.keys() or not self.pick_client.server_is_ready():
-            return
-        pixel = self.choose(key, parts)
+        pixel = self.choose(key, self.frames[key])
         if pixel is None:
             return
-        self.acted_on = key
+        self.tried.add(key)
+        self.in_flight = True
         goal = ExecutePick.Goal(row=float(pixel[0]), col=float(pixel[1]))
         goal.frame_stamp.sec, goal.frame_stamp.nanosec = key
         self.pick_client.send_goal_async(goal).add_done_callback(self.on_goal_sent)
@@ -124,9 +140,14 @@ class ActorNode(Node):
     def on_goal_sent(self, future) -> None:
         handle = future.result()
         if not handle.accepted:
+            self.goal_ended("the executor refused the goal")
             return
         handle.get_result_async().add_done_callback(self.on_result)
 
     def on_result(self, future) -> None:
-        self.get_logger().debug(f"pick ended: {future.result().result.message}")
+        self.goal_ended(future.result().result.message)
+
+    def goal_ended(self, message: str) -> None:
+        self.get_logger().debug(f"pick ended: {message}")
+        self.in_flight, self.last_progress_s = False, time.monotonic()
         self.act()

@@ -3,10 +3,11 @@
 It keeps a visual copy of the executor's world (a PyBullet world that is never
 stepped). ``camera/render_scene`` (sent by the executor whenever the arm is out of the
 camera's view) puts the copy into the executor's state and renders it; ``camera/capture``
-renders the latest state again under a new stamp (an actor that just started asks for
-it). Each frame publishes, with one stamp: colour, depth (32FC1, metres) and their
-camera_info (sensor-data QoS), and for the scripted expert (simulation only) the
-segmentation and the true parcel poses. Ids are the executor's body ids.
+renders the latest state again under a new stamp (to look at: the executor picks only on
+the frames it asks for, and an actor asks it, through ``capture_frame``). Each frame
+publishes, with one stamp: colour, depth (32FC1, metres) and their camera_info
+(sensor-data QoS), and for the scripted expert (simulation only) the segmentation and the
+true parcel poses. Ids are the executor's body ids.
 """
 
 from __future__ import annotations

@@ -2,17 +2,23 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pybullet as pb
+from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point, Pose
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 
+from pickcell_core.sim import constants as C
 from pickcell_core.sim.camera import Intrinsics
 from pickcell_core.sim.primitives import Outcome
-from pickcell_interfaces.msg import PickResult
+from pickcell_interfaces.msg import ParcelPoses, PickResult
 
 ENCODINGS = {"rgb8": (np.uint8, 3), "32FC1": (np.float32, 1), "32SC1": (np.int32, 1)}
+FUTURE_STAMP_TOLERANCE_S = 1.0  # a frame stamped later than the receiver's clock by more is refused
+UNIT_QUATERNION_TOLERANCE = 1e-3
 
 
 OUTCOME_CODES = {o.value: getattr(PickResult, o.name) for o in Outcome}  # name -> PickResult constant
@@ -47,6 +53,33 @@ def image_array(msg: Image, encoding: str, size_px: int) -> np.ndarray:
         raise ValueError(f"image has {len(msg.data)} bytes with step {msg.step}, expected {expected}")
     array = np.frombuffer(bytes(msg.data), dtype=dtype)
     return array.reshape((size_px, size_px, channels) if channels > 1 else (size_px, size_px))
+
+
+def check_stamp(stamp: Time, now_ns: int) -> None:
+    """ValueError if ``stamp`` is malformed or lies more than FUTURE_STAMP_TOLERANCE_S after
+    ``now_ns`` (the receiver's clock): a frame from the future would stay the newest for good."""
+    if not 0 <= stamp.nanosec < 10**9:
+        raise ValueError(f"stamp nanosec = {stamp.nanosec} is not in [0, 1e9)")
+    ahead_s = (stamp.sec * 10**9 + stamp.nanosec - now_ns) / 1e9
+    if ahead_s > FUTURE_STAMP_TOLERANCE_S:
+        raise ValueError(f"stamp {stamp.sec}.{stamp.nanosec:09d} is {ahead_s:.1f} s ahead of this node's clock")
+
+
+def parcel_poses(msg: ParcelPoses) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+    """Parcel id -> (position_m, 3x3 rotation) of a ParcelPoses, or ValueError saying what is
+    wrong with it (lengths, repeated ids, non-finite values, a quaternion that is not unit)."""
+    if len(msg.ids) != len(msg.poses):
+        raise ValueError(f"parcel poses have {len(msg.ids)} ids and {len(msg.poses)} poses")
+    if len(msg.ids) > C.N_PARCELS or len(set(msg.ids)) != len(msg.ids):
+        raise ValueError(f"parcel poses name {len(msg.ids)} ids, {len(set(msg.ids))} distinct (the wall has {C.N_PARCELS})")
+    for i, pose in zip(msg.ids, msg.poses, strict=True):
+        p, q = pose.position, pose.orientation
+        values = (p.x, p.y, p.z, q.x, q.y, q.z, q.w)
+        if not all(math.isfinite(v) for v in values):
+            raise ValueError(f"the pose of parcel {i} is not finite")
+        if abs(math.hypot(q.x, q.y, q.z, q.w) - 1.0) > UNIT_QUATERNION_TOLERANCE:
+            raise ValueError(f"the orientation of parcel {i} is not a unit quaternion")
+    return {i: pose_arrays(pose) for i, pose in zip(msg.ids, msg.poses, strict=True)}
 
 
 def camera_info_msg(k: Intrinsics, header: Header) -> CameraInfo:

@@ -2,8 +2,11 @@
 
 Serves ``reset_scene`` (seed, mode; the failure rule is the ``failure`` parameter) and the ``execute_pick`` action (goal: a pixel and
 the stamp of the frame it was chosen on). The pixel becomes a point through the depth
-image of that frame; a goal for an older frame, a pixel outside the image or NaN, or a
-goal after the episode's end is rejected with a reason and nothing moves. Publishes
+image of that frame, which must be the frame the executor last had the camera render (a
+frame it did not ask for, from ``camera/capture`` or any other publisher, is not one to pick
+on); a goal for another frame, a pixel outside the image or NaN, or a goal after the
+episode's end is rejected with a reason and nothing moves. ``capture_frame`` has the camera
+render the world again (an actor started mid-episode asks for it). Publishes
 ``joint_states`` at every waypoint, every ``pick_result``, and ``episode`` start/end
 events, and has the camera render the world (sent in the request) whenever the arm is out of
 its view.
@@ -14,6 +17,7 @@ from __future__ import annotations
 import math
 import threading
 
+import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point
 from rclpy.action import ActionServer
@@ -22,9 +26,10 @@ from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Image, JointState
 from std_msgs.msg import ColorRGBA, Header
+from std_srvs.srv import Trigger
 
 from pickcell import runtime
-from pickcell.conversions import OUTCOME_CODES, image_array, pose_msg
+from pickcell.conversions import OUTCOME_CODES, check_stamp, image_array, pose_msg
 from pickcell.params import Param, declare_all
 from pickcell.qos import LATCHED, RESULTS
 from pickcell_core.sim.camera import Deprojector, observation_intrinsics
@@ -43,6 +48,7 @@ PARAMS = (
     ),
 )
 RESULT_TIMEOUT_S = 2
+DEPTH_FRAMES_KEPT = 4  # the newest depth frames received, by stamp: the rendered one is among them
 
 
 class ExecutorNode(Node):
@@ -58,15 +64,15 @@ class ExecutorNode(Node):
         self.episode_counter = 0
         self.lock = threading.Lock()  # one reset or pick at a time
         self.frame_arrived = threading.Condition()
-        self.latest_stamp: Time | None = None
+        self.depth_frames: dict[tuple[int, int], np.ndarray] = {}  # stamp -> robot-frame points
         self.rendered = threading.Event()  # the camera has answered the last render request
         self.render_requests = 0  # render requests sent
-        self.first_valid_stamp: Time | None = None  # the frame rendered after the last change
-        self.latest_xyz = None
+        self.first_valid_stamp: Time | None = None  # the frame rendered after the last change: the one to pick on
         self.joint_pub = self.create_publisher(JointState, "joint_states", 10)
         self.result_pub = self.create_publisher(PickResult, "pick_result", RESULTS)
         self.episode_pub = self.create_publisher(EpisodeEvent, "episode", LATCHED)
         self.reset_srv = self.create_service(ResetScene, "reset_scene", self.on_reset)
+        self.capture_srv = self.create_service(Trigger, "capture_frame", self.on_capture_frame)
         # Finished goals are forgotten after RESULT_TIMEOUT_S (rclpy keeps them 15 min and
         # sends every one in each status message, which slows every later goal).
         self.action_server = ActionServer(
@@ -87,14 +93,17 @@ class ExecutorNode(Node):
 
     # --- inputs --------------------------------------------------------------------
     def on_depth(self, msg: Image) -> None:
-        """Keep the latest depth frame as robot-frame points, by stamp."""
+        """Keep the newest depth frames as robot-frame points, by stamp (the first one of a stamp)."""
         try:
+            check_stamp(msg.header.stamp, self.get_clock().now().nanoseconds)
             depth = image_array(msg, "32FC1", self.obs_size)
         except ValueError as err:
             self.get_logger().error(f"dropped a depth image: {err}")
             return
         with self.frame_arrived:
-            self.latest_stamp, self.latest_xyz = msg.header.stamp, self.deprojector.xyz(depth)
+            self.depth_frames.setdefault(stamp_key(msg.header.stamp), self.deprojector.xyz(depth))
+            for old in list(self.depth_frames)[:-DEPTH_FRAMES_KEPT]:
+                del self.depth_frames[old]
             self.frame_arrived.notify_all()
 
     def on_reset(self, request: ResetScene.Request, response: ResetScene.Response) -> ResetScene.Response:
@@ -120,8 +129,9 @@ class ExecutorNode(Node):
         goal = goal_handle.request
         with self.lock:
             self.rendered.wait(timeout=self.capture_timeout_s)  # the frame of the world as it is now
-            with self.frame_arrived:  # the goal's frame may still be on its way to us
-                self.frame_arrived.wait_for(lambda: self.latest_stamp is not None and self.latest_stamp == goal.frame_stamp, timeout=0.5)
+            if self.first_valid_stamp == goal.frame_stamp:
+                with self.frame_arrived:  # its depth image may still be on its way to us
+                    self.frame_arrived.wait_for(lambda: stamp_key(goal.frame_stamp) in self.depth_frames, timeout=0.5)
             reason = self.refusal(goal)
             if reason:
                 goal_handle.abort()
@@ -142,7 +152,8 @@ class ExecutorNode(Node):
             # an attempt that can end the episode, after the end is announced (so that no
             # actor acts on the last frame: the trainer still takes it as the last s').
             last = may_be_last_attempt(len(self.cell.episode.attempts), len(self.cell.world.parcels))
-            attempt = self.cell.pick((int(goal.row), int(goal.col)), feedback, self.latest_xyz, None if last else self.capture)
+            xyz = self.depth_frames[stamp_key(goal.frame_stamp)]
+            attempt = self.cell.pick((int(goal.row), int(goal.col)), feedback, xyz, None if last else self.capture)
             self.publish_joints()
             self.result_pub.publish(self.result_msg(attempt, goal.frame_stamp))
             if self.cell.done:
@@ -169,11 +180,23 @@ class ExecutorNode(Node):
             v = float(getattr(goal, name))
             if not math.isfinite(v) or not v.is_integer() or not 0 <= v < self.obs_size:
                 return f"pick {name} = {v} is not a pixel: expected an integer in [0, {self.obs_size - 1}]"
-        latest = "none" if self.latest_stamp is None else stamp_text(self.latest_stamp)
+        latest = "none" if self.first_valid_stamp is None else stamp_text(self.first_valid_stamp)
         chosen_on = stamp_text(goal.frame_stamp)
-        if chosen_on != latest or self.first_valid_stamp is None or stamp_key(goal.frame_stamp) < stamp_key(self.first_valid_stamp):
+        if chosen_on != latest:
             return f"stale frame: the goal was chosen on frame {chosen_on}, the world's latest frame is {latest}"
+        if stamp_key(goal.frame_stamp) not in self.depth_frames:
+            return f"the depth image of frame {chosen_on} has not arrived"
         return ""
+
+    def on_capture_frame(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        """Have the camera render the world again: a frame to choose the next pick on."""
+        with self.lock:
+            if self.cell.episode is None or self.cell.done:
+                response.success, response.message = False, "no episode is running: call reset_scene first"
+                return response
+            self.capture()
+        response.success, response.message = True, f"render request {self.render_requests} sent"
+        return response
 
     # --- outputs -------------------------------------------------------------------
     def capture(self) -> None:
