@@ -14,7 +14,10 @@ import numpy as np
 import pytest
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Pose
+from rcl_interfaces.msg import Parameter as Parameter_msg
 from rclpy.action import ActionClient, get_action_names_and_types
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Image
 from std_msgs.msg import Header
@@ -243,6 +246,44 @@ def test_future_stamps_bad_poses_and_unrequested_frames_are_refused_and_the_epis
     mine = [r for r in results if r.episode == episode]
     assert [r.step for r in mine] == list(range(42)) and mine[-1].picked >= 41
     assert expert.popen.poll() is None and executor.popen.poll() is None
+
+
+def test_a_parameter_set_at_run_time_takes_effect_or_is_refused(graph):
+    """Every declared parameter of every node of the cell, set to the value it has: only
+    those the node applies while it runs are accepted, the others are read-only."""
+    _, probe = graph
+    runtime = {"reward": {"lambda1", "lambda2"}}
+    for name in ("executor", "camera", "reward", "recorder", "expert"):
+        client = AsyncParameterClient(probe, f"{NS}/{name}")
+        spin_until(probe, client.services_are_ready)
+        listed = client.list_parameters()
+        spin_until(probe, listed.done)
+        names = sorted(set(listed.result().result.names) - {"use_sim_time"})
+        got = client.get_parameters(names)
+        spin_until(probe, got.done)
+        values = [Parameter.from_parameter_msg(Parameter_msg(name=n, value=v)) for n, v in zip(names, got.result().values, strict=True)]
+        for param in values:
+            answer = client.set_parameters([param])
+            spin_until(probe, answer.done)
+            result = answer.result().results[0]
+            assert result.successful == (param.name in runtime.get(name, set())), (name, param.name, result.reason)
+            if not result.successful:
+                assert "read-only" in result.reason or "fixed at start-up" in result.reason
+
+
+def test_a_launch_file_node_name_leaves_one_node_of_each_name(graph):
+    """ros2 launch names a node with ``-r __node:=NAME``, a remap of every node of the
+    process: the executor's camera-side helper keeps its own name."""
+    g, probe = graph
+    cmd = [str(BIN / "executor"), "--ros-args", "-r", "__ns:=/launched", "-r", "__node:=executor"]
+    proc = subprocess.Popen(cmd, env=bringup.isolated_env(g.domain_id), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        names = lambda: [n for n, ns in probe.get_node_names_and_namespaces() if ns == "/launched"]  # noqa: E731
+        spin_until(probe, lambda: len(names()) >= 2, graph=g)
+        assert sorted(names()) == ["executor", "executor_camera_io"] and proc.poll() is None
+    finally:
+        proc.terminate()
+        proc.wait(timeout=30)
 
 
 def test_unknown_or_out_of_range_parameter_stops_the_node_with_its_name(tmp_path):

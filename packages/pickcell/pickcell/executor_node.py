@@ -82,7 +82,9 @@ class ExecutorNode(Node):
         # this node's (single-threaded) executor, while frames and render answers keep
         # arriving. (rclpy's multi-threaded executor would poll the running pick and
         # take the GIL from the physics.)
-        self.io_node = Node("executor_camera_io", context=self.context)
+        # (Named by a remap of its own: a launch file's ``__node:=`` remap names every node of
+        # the process, and two nodes of one name answer each other's parameter services.)
+        self.io_node = Node("executor_camera_io", context=self.context, cli_args=["--ros-args", "-r", "__node:=executor_camera_io"])
         self.render_client = self.io_node.create_client(RenderScene, "camera/render_scene")
         self.depth_sub = self.io_node.create_subscription(Image, "camera/depth/image_raw", self.on_depth, qos_profile_sensor_data)
         self.io_executor = SingleThreadedExecutor(context=self.context)

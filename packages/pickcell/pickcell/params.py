@@ -3,6 +3,9 @@
 A node declares every parameter it has through ``declare_all``; a value out of range
 or of the wrong type, or a parameter the node does not have, stops the node with a
 message that names it (``ParameterError``), as a misconfigured node on a cell should.
+A parameter the node applies while it runs is declared ``runtime`` (the node's on-set
+callback applies it); every other one is read-only, so ``ros2 param set`` refuses it
+instead of answering "successful" and changing nothing.
 """
 
 from __future__ import annotations
@@ -34,10 +37,11 @@ class Param:
     low: float | None = None  # inclusive range for numbers
     high: float | None = None
     choices: tuple[str, ...] = ()  # allowed values for strings
+    runtime: bool = False  # the node applies a new value while it runs (else: read-only, fixed at start-up)
 
     def descriptor(self) -> ParameterDescriptor:
-        """The ROS descriptor (description, range, constraints) of this parameter."""
-        d = ParameterDescriptor(name=self.name, description=self.description)
+        """The ROS descriptor (description, range, constraints, read-only) of this parameter."""
+        d = ParameterDescriptor(name=self.name, description=self.description, read_only=not self.runtime)
         if isinstance(self.default, bool):
             return d
         if isinstance(self.default, int) and self.low is not None:

@@ -28,9 +28,9 @@ from pickcell_core.learning.policy import QMapPolicy, choose_pixel
 PARAMS = (
     OBS_SIZE,
     Param("checkpoint", "", "Path of the bc/dql/ursfo .safetensors checkpoint to act with"),
-    Param("epsilon", 0.0, "Probability of a uniformly random pixel instead of the arg-max (0: greedy)", 0.0, 1.0),
-    Param("temperature", 0.0, "Boltzmann exploration: draw from softmax(Q / temperature) (0: arg-max)", 0.0, 1e6),
-    Param("seed", 0, "Seeds the exploration", 0, 2**31 - 1),
+    Param("epsilon", 0.0, "Probability of a uniformly random pixel instead of the arg-max (0: greedy)", 0.0, 1.0, runtime=True),
+    Param("temperature", 0.0, "Boltzmann exploration: draw from softmax(Q / temperature) (0: arg-max)", 0.0, 1e6, runtime=True),
+    Param("seed", 0, "Seeds the exploration (set: a new stream from this seed)", 0, 2**31 - 1, runtime=True),
     Param(
         "torch_threads",
         1,

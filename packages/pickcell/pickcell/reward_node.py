@@ -22,8 +22,8 @@ from pickcell_interfaces.srv import ComputeReward, ScoreTransitions
 
 DISCRIMINATOR_WAIT_S = 1.0
 PARAMS = (
-    Param("lambda1", 1.0, "Weight of the task reward f in r_tot", 0.0, 100.0),
-    Param("lambda2", 0.0, "Weight of the style term in r_tot (set by the trainer as its schedule runs)", 0.0, 100.0),
+    Param("lambda1", 1.0, "Weight of the task reward f in r_tot", 0.0, 100.0, runtime=True),
+    Param("lambda2", 0.0, "Weight of the style term in r_tot (set by the trainer as its schedule runs)", 0.0, 100.0, runtime=True),
     Param("use_discriminator", False, "Ask the discriminator service for the style term (URSfO)"),
     Param("discriminator_service", "/discriminator/score_transitions", "The discriminator's ScoreTransitions service"),
 )
