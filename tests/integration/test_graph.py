@@ -30,7 +30,7 @@ from pickcell_core.episode import run_episode
 from pickcell_core.sim.cell import PickingCell
 from pickcell_interfaces.action import ExecutePick
 from pickcell_interfaces.msg import EpisodeEvent, ParcelPoses, PickResult
-from pickcell_interfaces.srv import ResetScene
+from pickcell_interfaces.srv import ComputeReward, ResetScene
 
 from .conftest import BIN, free_domain_id, spin_until
 
@@ -269,6 +269,36 @@ def test_a_parameter_set_at_run_time_takes_effect_or_is_refused(graph):
             assert result.successful == (param.name in runtime.get(name, set())), (name, param.name, result.reason)
             if not result.successful:
                 assert "read-only" in result.reason or "fixed at start-up" in result.reason
+
+
+def test_reward_requests_that_are_not_a_pick_transition_are_refused_with_a_reason(graph):
+    _, probe = graph
+    client = probe.create_client(ComputeReward, f"{NS}/compute_reward")
+    spin_until(probe, client.service_is_ready)
+
+    def ask(request: ComputeReward.Request) -> ComputeReward.Response:
+        future = client.call_async(request)
+        spin_until(probe, future.done)
+        return future.result()
+
+    def request(size: tuple[int, int] = (64, 64), outcome: int = PickResult.SUCCESS, error_m: float = 0.01) -> ComputeReward.Request:
+        frame = image_msg(np.zeros((64, 64, 3), np.uint8), "rgb8", Header())
+        r = ComputeReward.Request(state=frame, next_state=image_msg(np.zeros((*size, 3), np.uint8), "rgb8", Header()))
+        r.result.outcome, r.result.accuracy_error_m = outcome, error_m
+        return r
+
+    good = ask(request())
+    assert good.success and good.message == "" and math.isclose(good.task_reward, 1.0 - 2 * 0.01, rel_tol=1e-6)
+    assert ask(request(outcome=PickResult.NO_CONTACT, error_m=math.nan)).success
+    refused = {
+        "rgb8 images of one square size": [ComputeReward.Request(), request(size=(32, 32))],
+        "not the outcome of a pick": [request(outcome=PickResult.REJECTED), request(outcome=99)],
+        "of a successful pick is not in": [request(error_m=e) for e in (5.0, -1.0, math.inf, math.nan)],
+    }
+    for reason, requests in refused.items():
+        for r in requests:
+            answer = ask(r)
+            assert not answer.success and reason in answer.message and answer.task_reward == 0.0, answer.message
 
 
 def test_a_launch_file_node_name_leaves_one_node_of_each_name(graph):

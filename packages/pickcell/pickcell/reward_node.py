@@ -3,10 +3,15 @@
 ``compute_reward`` answers the task reward f(s, a) = 1 - 2 * accuracy_error on a
 successful pick, else 0; with ``use_discriminator`` the style term
 max(0, 1 - (D(s, s') - 1)^2 / 4) from the discriminator service (URSfO), else 0; and
-r_tot. ``lambda2`` follows the trainer's schedule: the trainer sets it at run time.
+r_tot. ``lambda2`` follows the trainer's schedule: the trainer sets it at run time. A
+request whose images are not two rgb8 images of one size, whose outcome is not a pick's, or
+whose successful pick has an accuracy error outside [0, a parcel's edge] is refused
+(``success`` false, the reason in ``message`` and the log).
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
@@ -14,8 +19,10 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 
 from pickcell import runtime
+from pickcell.conversions import OUTCOME_NAMES, image_array
 from pickcell.params import Param, declare_all
 from pickcell_core.learning.style import shaped_reward, style_reward
+from pickcell_core.sim import constants as C
 from pickcell_core.task import task_reward
 from pickcell_interfaces.msg import PickResult
 from pickcell_interfaces.srv import ComputeReward, ScoreTransitions
@@ -52,6 +59,12 @@ class RewardNode(Node):
         return SetParametersResult(successful=True)
 
     def on_request(self, request: ComputeReward.Request, response: ComputeReward.Response) -> ComputeReward.Response:
+        reason = refusal(request)
+        if reason:
+            self.get_logger().warning(f"refused a reward request: {reason}")
+            response.success, response.message = False, reason
+            return response
+        response.success = True
         response.task_reward = task_reward(request.result.outcome == PickResult.SUCCESS, request.result.accuracy_error_m)
         response.style_reward = self.style(request) if self.use_discriminator else 0.0
         response.total_reward = shaped_reward(response.task_reward, response.style_reward, self.lambda1, self.lambda2)
@@ -67,6 +80,22 @@ class RewardNode(Node):
             self.get_logger().warning("the discriminator refused the pair (size or encoding): style term 0")
             return 0.0
         return float(style_reward(np.asarray(answer.scores))[0])
+
+
+def refusal(request: ComputeReward.Request) -> str:
+    """Why a reward request cannot be answered ('' if it can)."""
+    try:
+        image_array(request.state, "rgb8", request.state.height)
+        image_array(request.next_state, "rgb8", request.state.height)
+    except ValueError as err:
+        return f"state and next_state must be rgb8 images of one square size: {err}"
+    outcome = request.result.outcome
+    if outcome not in OUTCOME_NAMES or outcome == PickResult.REJECTED:
+        return f"outcome {outcome} is not the outcome of a pick"
+    error_m = request.result.accuracy_error_m
+    if outcome == PickResult.SUCCESS and not (math.isfinite(error_m) and 0.0 <= error_m <= C.PARCEL_EDGE_M):
+        return f"accuracy error {error_m} m of a successful pick is not in [0, {C.PARCEL_EDGE_M}]"
+    return ""
 
 
 def main() -> None:

@@ -357,11 +357,13 @@ class TrainerNode(Node):
         request.action.row, request.action.col = result.row, result.col
         step = self.learner.step
         future = self.rewards[c].call_async(request)
-        future.add_done_callback(lambda f: self.run.log.log(step, "reward", self._reward_row(f.result())))
+        future.add_done_callback(lambda f: self.log_reward_answer(step, c, f.result()))
 
-    @staticmethod
-    def _reward_row(answer: ComputeReward.Response) -> dict:
-        return {"task": answer.task_reward, "style": answer.style_reward, "total": answer.total_reward}
+    def log_reward_answer(self, step: int, c: int, answer: ComputeReward.Response) -> None:
+        if not answer.success:
+            self.get_logger().warning(f"/cell_{c}/compute_reward refused a transition: {answer.message}")
+            return
+        self.run.log.log(step, "reward", {"task": answer.task_reward, "style": answer.style_reward, "total": answer.total_reward})
 
     def finish(self) -> None:
         """Last checkpoint and weights; then stop the node."""
