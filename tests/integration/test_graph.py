@@ -18,7 +18,7 @@ from rcl_interfaces.msg import Parameter as Parameter_msg
 from rclpy.action import ActionClient, get_action_names_and_types
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
-from rclpy.qos import qos_profile_sensor_data
+from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import Image
 from std_msgs.msg import Header
 
@@ -135,34 +135,48 @@ def latest_frame_stamp(probe) -> Time:
     return got[-1].header.stamp
 
 
-def send_goal(probe, row: float, col: float, stamp: Time) -> ExecutePick.Result:
+def send_goal(probe, row: float, col: float, stamp: Time) -> ExecutePick.Result | None:
+    """The goal's result, or None if the executor refused the goal."""
     client = ActionClient(probe, ExecutePick, f"{NS}/execute_pick")
     spin_until(probe, client.server_is_ready)
     goal = ExecutePick.Goal(row=row, col=col, frame_stamp=stamp)
     sent = client.send_goal_async(goal)
     spin_until(probe, sent.done)
+    if not sent.result().accepted:
+        client.destroy()
+        return None
     result = sent.result().get_result_async()
     spin_until(probe, result.done)
     client.destroy()
     return result.result().result
 
 
-def test_bad_goals_are_rejected_with_a_reason_and_nothing_moves(graph):
+def test_bad_goals_are_refused_with_a_reason_and_nothing_moves(graph):
     g, probe = graph
+    executor = g.find(0, "executor")
     os.kill(g.find(0, "expert").popen.pid, signal.SIGSTOP)  # the actor must not act meanwhile
     try:
         reset(probe, seed=5)
         results = []
         probe.create_subscription(PickResult, f"{NS}/pick_result", results.append, 100)
         stamp = latest_frame_stamp(probe)
-        for row, col, reason in [(160.0, 3.0, "not a pixel"), (math.nan, 3.0, "not a pixel"), (2.5, 3.0, "not a pixel")]:
-            r = send_goal(probe, row, col, stamp)
-            assert r.outcome == PickResult.REJECTED and reason in r.message and r.parcels_left == 42
+        refused_before = executor.log_path.read_text().count("refused goal (")
         old = Time(sec=stamp.sec - 1, nanosec=stamp.nanosec)
-        r = send_goal(probe, 40.0, 80.0, old)
-        assert r.outcome == PickResult.REJECTED and "stale frame" in r.message
+        cases = [(160.0, 3.0, stamp, "160.0 is not a pixel"), (math.nan, 3.0, stamp, "nan is not a pixel")]
+        cases += [(2.5, 3.0, stamp, "2.5 is not a pixel"), (40.0, 80.0, old, "stale frame")]
+        for row, col, on, reason in cases:
+            assert send_goal(probe, row, col, on) is None  # refused in the goal callback
+            assert reason in executor.log_path.read_text()
+        queue = QoSProfile(depth=100)  # this client keeps every answer too
+        client = ActionClient(probe, ExecutePick, f"{NS}/execute_pick", goal_service_qos_profile=queue)
+        spin_until(probe, client.server_is_ready)
+        burst = [client.send_goal_async(ExecutePick.Goal(row=float(200 + i), col=3.0, frame_stamp=stamp)) for i in range(40)]
+        spin_until(probe, lambda: all(f.done() for f in burst), 60, g)  # an answer for each
+        assert not any(f.result().accepted for f in burst)
+        client.destroy()
         spin_until(probe, lambda: True)
         assert not results  # no attempt happened
+        assert executor.log_path.read_text().count("refused goal (") - refused_before == len(cases) + 40  # each logged
     finally:
         os.kill(g.find(0, "expert").popen.pid, signal.SIGCONT)
 
@@ -222,8 +236,7 @@ def test_future_stamps_bad_poses_and_unrequested_frames_are_refused_and_the_epis
         for _ in range(3):
             pubs["depth"].publish(unrequested)
             spin_until(probe, lambda: True)
-        r = send_goal(probe, 80.0, 80.0, now)
-        assert r.outcome == PickResult.REJECTED and "stale frame" in r.message and r.parcels_left == 42
+        assert send_goal(probe, 80.0, 80.0, now) is None and "stale frame" in executor.log_path.read_text()
     finally:
         os.kill(expert.popen.pid, signal.SIGCONT)
     far = Header(stamp=Time(sec=2**31 - 1))  # a frame from 2038 on every input, and poses short of one

@@ -5,7 +5,8 @@ the stamp of the frame it was chosen on). The pixel becomes a point through the 
 image of that frame, which must be the frame the executor last had the camera render (a
 frame it did not ask for, from ``camera/capture`` or any other publisher, is not one to pick
 on); a goal for another frame, a pixel outside the image or NaN, or a goal after the
-episode's end is rejected with a reason and nothing moves. ``capture_frame`` has the camera
+episode's end is refused in the goal callback (logged, with a count) and nothing moves; one
+accepted for a frame that a pick has replaced since is aborted with outcome REJECTED. ``capture_frame`` has the camera
 render the world again (an actor started mid-episode asks for it). Publishes
 ``joint_states`` at every waypoint, every ``pick_result``, and ``episode`` start/end
 events, and has the camera render the world (sent in the request) whenever the arm is out of
@@ -20,10 +21,10 @@ import threading
 import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point
-from rclpy.action import ActionServer
+from rclpy.action import ActionServer, GoalResponse
 from rclpy.executors import ExternalShutdownException, ShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
+from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import Image, JointState
 from std_msgs.msg import ColorRGBA, Header
 from std_srvs.srv import Trigger
@@ -47,7 +48,8 @@ PARAMS = (
         "failure", DEFAULT_FAILURE, "What a failed attempt does: discard (the last-generated parcel goes) or keep", choices=FAILURE_RULES
     ),
 )
-RESULT_TIMEOUT_S = 2
+RESULT_TIMEOUT_S = 30  # a finished goal's result stays this long for a client to fetch
+GOAL_QUEUE = 100  # goal and result requests queued while a pick runs: a burst of goals gets an answer each
 DEPTH_FRAMES_KEPT = 4  # the newest depth frames received, by stamp: the rendered one is among them
 
 
@@ -74,9 +76,19 @@ class ExecutorNode(Node):
         self.reset_srv = self.create_service(ResetScene, "reset_scene", self.on_reset)
         self.capture_srv = self.create_service(Trigger, "capture_frame", self.on_capture_frame)
         # Finished goals are forgotten after RESULT_TIMEOUT_S (rclpy keeps them 15 min and
-        # sends every one in each status message, which slows every later goal).
+        # sends every one in each status message, which slows every later goal); goals that
+        # cannot run are refused in the goal callback, so that they hold nothing.
+        queue = QoSProfile(depth=GOAL_QUEUE)
+        self.refused_goals = 0
         self.action_server = ActionServer(
-            self, ExecutePick, "execute_pick", execute_callback=self.on_execute, result_timeout=RESULT_TIMEOUT_S
+            self,
+            ExecutePick,
+            "execute_pick",
+            execute_callback=self.on_execute,
+            goal_callback=self.on_goal,
+            goal_service_qos_profile=queue,
+            result_service_qos_profile=queue,
+            result_timeout=RESULT_TIMEOUT_S,
         )
         # The camera side runs on a node of its own, spun by its own thread: a pick blocks
         # this node's (single-threaded) executor, while frames and render answers keep
@@ -126,6 +138,16 @@ class ExecutorNode(Node):
         response.message = f"episode {self.episode_counter}: seed {request.seed}, mode {mode}, failure rule {self.failure}"
         return response
 
+    def on_goal(self, goal: ExecutePick.Goal) -> GoalResponse:
+        """Refuse a goal that cannot run now (bad pixel, not on the latest frame, no episode),
+        logged with the count so far; accept the others."""
+        reason = self.refusal(goal, depth_needed=False)
+        if not reason:
+            return GoalResponse.ACCEPT
+        self.refused_goals += 1
+        self.get_logger().warning(f"refused goal ({goal.row}, {goal.col}) [{self.refused_goals} refused]: {reason}")
+        return GoalResponse.REJECT
+
     def on_execute(self, goal_handle) -> ExecutePick.Result:
         """Check the goal, pick, capture the next frame, report; the action's result."""
         goal = goal_handle.request
@@ -172,8 +194,9 @@ class ExecutorNode(Node):
             message=r.outcome.value,
         )
 
-    def refusal(self, goal: ExecutePick.Goal) -> str:
-        """Why this goal cannot run now ('' if it can)."""
+    def refusal(self, goal: ExecutePick.Goal, depth_needed: bool = True) -> str:
+        """Why this goal cannot run now ('' if it can); ``depth_needed``: its depth image
+        must be in (when it runs; when it comes in, the image may still be on its way)."""
         if self.cell.episode is None:
             return "no episode: call reset_scene first"
         if self.cell.done:
@@ -182,11 +205,12 @@ class ExecutorNode(Node):
             v = float(getattr(goal, name))
             if not math.isfinite(v) or not v.is_integer() or not 0 <= v < self.obs_size:
                 return f"pick {name} = {v} is not a pixel: expected an integer in [0, {self.obs_size - 1}]"
+        self.rendered.wait(timeout=self.capture_timeout_s)  # the latest frame's stamp may be on its way
         latest = "none" if self.first_valid_stamp is None else stamp_text(self.first_valid_stamp)
         chosen_on = stamp_text(goal.frame_stamp)
         if chosen_on != latest:
             return f"stale frame: the goal was chosen on frame {chosen_on}, the world's latest frame is {latest}"
-        if stamp_key(goal.frame_stamp) not in self.depth_frames:
+        if depth_needed and stamp_key(goal.frame_stamp) not in self.depth_frames:
             return f"the depth image of frame {chosen_on} has not arrived"
         return ""
 
