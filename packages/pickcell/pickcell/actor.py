@@ -63,7 +63,7 @@ class ActorNode(Node):
             self.create_subscription(ParcelPoses, "parcel_poses", self.on_poses, QoSProfile(depth=5))
         self.pick_client = ActionClient(self, ExecutePick, "execute_pick")
         self.capture_client = self.create_client(Trigger, "capture_frame")
-        self.in_flight = False  # a goal is on its way or running
+        self.in_flight = 0  # goals on their way or running
         self.last_progress_s = 0.0  # when the episode began, a goal ended or a frame was asked for (monotonic)
         self.create_timer(0.25, self.on_timer)
 
@@ -121,18 +121,18 @@ class ActorNode(Node):
         return max(ready, default=None)
 
     def act(self) -> None:
-        """Send a goal for the newest complete frame not acted on, while an episode runs and
-        no goal is running (a new frame comes only once the arm is out of view, i.e. after
-        the last pick)."""
+        """Send a goal for the newest complete frame not acted on, while an episode runs (a
+        new frame comes once the arm is out of view: its goal waits at the executor while
+        the arm finishes the last pick)."""
         running = self.episode is not None and self.episode.event == EpisodeEvent.STARTED
-        key = self.actable() if running and not self.in_flight else None
+        key = self.actable() if running else None
         if key is None or not self.pick_client.server_is_ready():
             return
         pixel = self.choose(key, self.frames[key])
         if pixel is None:
             return
         self.tried.add(key)
-        self.in_flight = True
+        self.in_flight += 1
         goal = ExecutePick.Goal(row=float(pixel[0]), col=float(pixel[1]))
         goal.frame_stamp.sec, goal.frame_stamp.nanosec = key
         self.pick_client.send_goal_async(goal).add_done_callback(self.on_goal_sent)
@@ -149,5 +149,5 @@ class ActorNode(Node):
 
     def goal_ended(self, message: str) -> None:
         self.get_logger().debug(f"pick ended: {message}")
-        self.in_flight, self.last_progress_s = False, time.monotonic()
+        self.in_flight, self.last_progress_s = self.in_flight - 1, time.monotonic()
         self.act()
