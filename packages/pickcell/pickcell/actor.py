@@ -5,8 +5,8 @@ of each new frame, all with one stamp; once a frame is complete while an episode
 it asks ``choose`` for a pixel and sends one goal carrying that stamp: for the newest
 complete frame it has not acted on (the last few frames are kept, so that a stray part
 with a newer stamp does not hide the real frame; a frame whose goal the executor refused
-is not tried again, and with nothing left to act on the actor asks for a fresh one). Images of the
-wrong size or encoding, parcel poses that do not match their ids or are not finite, and
+is not tried again, and with nothing left to act on the actor asks for a fresh one).
+Images of the wrong size or encoding, parcel poses that do not match their ids or are not finite, and
 anything stamped ahead of this node's clock are logged and dropped. A frame that came while
 no episode ran (the last one of an episode) is not acted on, in the next episode either.
 Started (or restarted) during an episode and given no frame to act on, it asks the executor
@@ -24,7 +24,7 @@ from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import Image
 from std_srvs.srv import Trigger
 
-from pickcell.conversions import check_stamp, image_array, parcel_poses
+from pickcell.conversions import check_stamp, parcel_poses, received_image
 from pickcell.params import Param, declare_all
 from pickcell.qos import LATCHED
 from pickcell_interfaces.action import ExecutePick
@@ -84,8 +84,7 @@ class ActorNode(Node):
 
     def on_image(self, msg: Image, part: str, encoding: str) -> None:
         try:
-            check_stamp(msg.header.stamp, self.get_clock().now().nanoseconds)
-            array = image_array(msg, encoding, self.obs_size)
+            array = received_image(msg, encoding, self.obs_size, self.get_clock().now().nanoseconds)
         except ValueError as err:
             self.get_logger().warning(f"dropped {part} image: {err}")
             return
@@ -117,7 +116,8 @@ class ActorNode(Node):
 
     def actable(self) -> tuple[int, int] | None:
         """The newest complete frame of the running episode not acted on yet, if any."""
-        ready = [k for k, parts in self.frames.items() if self.parts <= parts.keys() and k not in self.between | self.tried]
+        done = self.between | self.tried
+        ready = [k for k, parts in self.frames.items() if self.parts <= parts.keys() and k not in done]
         return max(ready, default=None)
 
     def act(self) -> None:

@@ -55,6 +55,13 @@ def image_array(msg: Image, encoding: str, size_px: int) -> np.ndarray:
     return array.reshape((size_px, size_px, channels) if channels > 1 else (size_px, size_px))
 
 
+def received_image(msg: Image, encoding: str, size_px: int, now_ns: int) -> np.ndarray:
+    """The array of an Image that arrived at a node whose clock reads ``now_ns``, or
+    ValueError saying what is wrong with it (its stamp, see ``check_stamp``, or its contents)."""
+    check_stamp(msg.header.stamp, now_ns)
+    return image_array(msg, encoding, size_px)
+
+
 def check_stamp(stamp: Time, now_ns: int) -> None:
     """ValueError if ``stamp`` is malformed or lies more than FUTURE_STAMP_TOLERANCE_S after
     ``now_ns`` (the receiver's clock): a frame from the future would stay the newest for good."""

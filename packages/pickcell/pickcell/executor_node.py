@@ -6,8 +6,9 @@ image of that frame, which must be the frame the executor last had the camera re
 frame it did not ask for, from ``camera/capture`` or any other publisher, is not one to pick
 on); a goal for another frame, a pixel outside the image or NaN, or a goal after the
 episode's end is refused in the goal callback (logged, with a count) and nothing moves; one
-accepted for a frame that a pick has replaced since is aborted with outcome REJECTED. ``capture_frame`` has the camera
-render the world again (an actor started mid-episode asks for it). Publishes
+accepted for a frame that a pick has replaced since is aborted with outcome REJECTED.
+``capture_frame`` has the camera render the world again (an actor started mid-episode asks
+for it). Publishes
 ``joint_states`` at every waypoint, every ``pick_result``, and ``episode`` start/end
 events, and has the camera render the world (sent in the request) whenever the arm is out of
 its view.
@@ -30,7 +31,7 @@ from std_msgs.msg import ColorRGBA, Header
 from std_srvs.srv import Trigger
 
 from pickcell import runtime
-from pickcell.conversions import OUTCOME_CODES, check_stamp, image_array, pose_msg
+from pickcell.conversions import OUTCOME_CODES, pose_msg, received_image
 from pickcell.params import Param, declare_all
 from pickcell.qos import LATCHED, RESULTS
 from pickcell_core.sim.camera import Deprojector, observation_intrinsics
@@ -109,8 +110,7 @@ class ExecutorNode(Node):
     def on_depth(self, msg: Image) -> None:
         """Keep the newest depth frames as robot-frame points, by stamp (the first one of a stamp)."""
         try:
-            check_stamp(msg.header.stamp, self.get_clock().now().nanoseconds)
-            depth = image_array(msg, "32FC1", self.obs_size)
+            depth = received_image(msg, "32FC1", self.obs_size, self.get_clock().now().nanoseconds)
         except ValueError as err:
             self.get_logger().error(f"dropped a depth image: {err}")
             return

@@ -36,7 +36,7 @@ from std_msgs.msg import Header, String
 from tqdm import tqdm
 
 from pickcell import runtime
-from pickcell.conversions import OUTCOME_NAMES, check_stamp, image_array, image_msg
+from pickcell.conversions import OUTCOME_NAMES, image_msg, received_image
 from pickcell.params import Param, ParameterError, declare_all
 from pickcell.qos import LATCHED, RESULTS
 from pickcell_core.learning import checkpoint
@@ -263,8 +263,7 @@ class TrainerNode(Node):
     # --- transitions
     def on_frame(self, c: int, msg: Image) -> None:
         try:
-            check_stamp(msg.header.stamp, self.get_clock().now().nanoseconds)
-            frame = image_array(msg, "rgb8", self.p["obs_size"])
+            frame = received_image(msg, "rgb8", self.p["obs_size"], self.get_clock().now().nanoseconds)
         except ValueError as err:
             self.get_logger().warning(f"dropped a /cell_{c} frame: {err}")
             return
