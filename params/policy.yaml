@@ -3,6 +3,7 @@
   ros__parameters:
     obs_size: 160                           # as the camera's and the checkpoint's
     checkpoint: ""                          # path of a bc/dql/ursfo .safetensors checkpoint (required)
+    weights_dir: ""                         # policy/weights paths must lie here (empty: the checkpoint's folder)
     epsilon: 0.0                            # 0: greedy; the trainer raises it while exploring
     temperature: 0.0                        # > 0: Boltzmann exploration, softmax(Q / temperature); the trainer sets it
     seed: 0                                 # seeds the exploration

@@ -74,3 +74,23 @@ def test_preset_cpu_sets_the_learner_an_explicit_option_wins_and_eval_keeps_the_
     result = json.loads(proc.stdout)
     assert result["failure"] == "keep" and result["per_scene"][0]["attempts"] == 42  # keep: the attempt budget
     assert {"picked_per_scene", "return_per_scene"} <= set(result)
+
+
+def test_a_truncated_checkpoint_gives_one_line_naming_it_and_training_resumes_from_the_one_before(tmp_path):
+    out = tmp_path / "run"
+    args = ["train", "dql", "--preset", "cpu", "--in-process", "--seed-steps", "2", "--batch", "2", "--eval-every", "0"]
+    first = run(*args, "--steps", "4", "--checkpoint-every", "1", "--keep-checkpoints", "2", "--out", str(out))
+    assert first.returncode == 0, first.stderr
+    assert [p.name for p in checkpoint.training_checkpoints(out)] == ["step_00000004.safetensors", "step_00000003.safetensors"]
+    newest = out / "step_00000004.safetensors"
+    newest.write_bytes(newest.read_bytes()[:1000])
+    proc = run("eval", "--checkpoint", str(newest), "--scenes", "1")
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
+    (error,) = [line for line in proc.stderr.splitlines() if not line.startswith("pybullet build time")]  # one line
+    assert error.startswith(f"error: checkpoint {newest} cannot be read"), error
+    again = run(*args, "--steps", "5", "--checkpoint-every", "1", "--keep-checkpoints", "2", "--out", str(out))
+    assert again.returncode == 0, again.stderr
+    assert f"skipped an unreadable checkpoint: checkpoint {newest} cannot be read" in again.stdout
+    assert "resumed dql at step 3" in again.stdout
+    assert [p.name for p in checkpoint.training_checkpoints(out)] == ["step_00000005.safetensors", "step_00000004.safetensors"]
+    assert json.loads((out / "step_00000004.json").read_text())["step"] == 4  # written again, whole

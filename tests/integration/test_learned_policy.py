@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 import time
 from pathlib import Path
@@ -70,11 +71,46 @@ def test_bc_policy_node_through_the_graph_beats_random_on_an_unseen_scene(bc_che
     assert learned["picked"] > random["picked"], (learned["picked"], random["picked"])
 
 
+def _copy_checkpoint(src: Path, folder: Path) -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    for suffix in (".safetensors", ".json"):
+        shutil.copyfile(src.with_suffix(suffix), (folder / src.name).with_suffix(suffix))
+    return folder / src.name
+
+
+def _bad_weights(folder: Path, outside: Path) -> list[str]:
+    """Paths a hostile or broken trainer could announce: each must leave the old weights."""
+    truncated = folder / "truncated.safetensors"
+    truncated.write_bytes((folder / "step_00000100.safetensors").read_bytes()[:5000])
+    shutil.copyfile(folder / "step_00000100.json", truncated.with_suffix(".json"))
+    (folder / "garbage.safetensors").write_bytes(np.random.default_rng(0).bytes(4096))
+    (folder / "garbage.json").write_text("{}")
+    (folder / "list_meta.safetensors").write_bytes((folder / "step_00000100.safetensors").read_bytes())
+    (folder / "list_meta.json").write_text("[]")
+    with open(folder / "sparse.safetensors", "wb") as f:
+        f.truncate(2 * 1024**3)  # 2 GB of holes
+    (folder / "sparse.json").write_text("{}")
+    return [
+        str(folder / "missing.safetensors"),
+        str(truncated),
+        str(folder / "garbage.safetensors"),
+        str(folder / "list_meta.safetensors"),
+        str(folder / "sparse.safetensors"),
+        str(folder / "step_00000100.json"),
+        "/" + "a" * 100_000,
+        "",
+        str(outside),
+        str(folder / ".." / outside.parent.name / outside.name),
+    ]
+
+
 def test_policy_node_publishes_its_q_map_and_takes_new_weights_without_a_restart(bc_checkpoint, tmp_path):
     domain = free_domain_id() + 5
-    g = bringup.Graph(
-        cells=1, actor="policy", node_args={"policy": ["-p", f"checkpoint:={bc_checkpoint[1]}"]}, domain_id=domain, log_dir=tmp_path
-    )
+    start = _copy_checkpoint(bc_checkpoint[1], tmp_path / "weights")
+    _copy_checkpoint(bc_checkpoint[0], tmp_path / "weights")
+    outside = _copy_checkpoint(bc_checkpoint[0], tmp_path / "elsewhere")
+    bad = _bad_weights(tmp_path / "weights", outside)
+    g = bringup.Graph(cells=1, actor="policy", node_args={"policy": ["-p", f"checkpoint:={start}"]}, domain_id=domain, log_dir=tmp_path)
     rclpy.init(args=None, domain_id=domain)
     probe = Node("probe")
     try:
@@ -92,11 +128,17 @@ def test_policy_node_publishes_its_q_map_and_takes_new_weights_without_a_restart
         assert q_map.header.frame_id == "camera_color_optical_frame"
         assert np.frombuffer(bytes(q_map.data), np.uint8).std() > 0  # a map, not a blank image
         log = g.find(0, "policy").log_path
-        weights.publish(String(data=str(bc_checkpoint[0])))
+        for path in bad:
+            weights.publish(String(data=path))
+        spin_until(probe, lambda: log.read_text().count("kept the current weights") >= len(bad), graph=g)
+        g.check()  # each bad path is logged; the node keeps running, on its old weights
+        assert "loaded weights" not in log.read_text()
+        assert log.read_text().count("outside the weights folder") == 2
+        weights.publish(String(data=str(tmp_path / "weights" / "step_00000100.safetensors")))
         spin_until(probe, lambda: "loaded weights of step 100" in log.read_text(), graph=g)
-        weights.publish(String(data=str(tmp_path / "missing.safetensors")))
-        spin_until(probe, lambda: "kept the current weights" in log.read_text(), graph=g)
-        g.check()  # a bad path is logged; the node keeps running
+        acted = len(heat)
+        future = reset.call_async(ResetScene.Request(seed=EVAL_FIRST_SEED + 9, mode="side"))
+        spin_until(probe, lambda: future.done() and len(heat) > acted, graph=g)  # still acting, on the new weights
     finally:
         g.stop()
         probe.destroy_node()

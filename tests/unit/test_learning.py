@@ -273,6 +273,32 @@ def test_an_unreadable_checkpoint_is_refused_with_a_value_error_naming_it(tmp_pa
     assert checkpoint.load(good)[1]["algorithm"] == "bc"
 
 
+def test_resume_skips_unreadable_checkpoints_naming_them_and_old_ones_are_pruned(tmp_path, capsys):
+    from pickcell_core.learning.runlog import RunLog
+
+    a = BC(BCConfig(width=0.125), CPU)
+    log = RunLog(tmp_path, keep_checkpoints=3)
+    for step in (1, 2, 3, 4):
+        a.step = step
+        log.save(a)
+    log.close()
+    kept = checkpoint.training_checkpoints(tmp_path)
+    assert [p.name for p in kept] == ["step_00000004.safetensors", "step_00000003.safetensors", "step_00000002.safetensors"]
+    assert not (tmp_path / "step_00000001.json").exists()
+    kept[0].write_bytes(kept[0].read_bytes()[:300])  # truncated by a crash of the disk
+    meta = json.loads(kept[1].with_suffix(".json").read_text())
+    del meta["optim_groups"]  # readable, but not a whole checkpoint
+    kept[1].with_suffix(".json").write_text(json.dumps(meta))
+    b = BC(BCConfig(width=0.125), CPU)
+    assert RunLog(tmp_path).resume(b)["step"] == 2 and b.step == 2
+    out = capsys.readouterr().out
+    assert "step_00000004.safetensors cannot be read" in out and "step_00000003.safetensors is malformed: KeyError" in out
+    assert "resumed bc at step 2" in out and "the 2 newer one(s) cannot be read" in out
+    kept[2].write_bytes(b"")
+    with pytest.raises(checkpoint.CheckpointReadError, match="none of the 3 checkpoints"):
+        RunLog(tmp_path).resume(BC(BCConfig(width=0.125), CPU))
+
+
 def test_ursfo_checkpoint_carries_the_discriminator(tmp_path):
     cfg = URSfOConfig(width=0.125, lambda2_horizon_steps=10)
     a = URSfO(cfg, 32, CPU)

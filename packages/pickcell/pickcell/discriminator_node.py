@@ -3,7 +3,8 @@
 ``/discriminator/score_transitions`` takes a batch of (s, s') colour frames and answers
 D for each (LSGAN scale: +1 looks like the expert, -1 like the agent). Weights come from a ursfo
 checkpoint; a path published on ``discriminator/weights`` (latched) replaces them
-without a restart.
+without a restart, if it lies in ``weights_dir`` (default: the start-up checkpoint's
+folder) and loads; otherwise the old weights stay.
 """
 
 from __future__ import annotations
@@ -14,14 +15,15 @@ from std_msgs.msg import String
 
 from pickcell import runtime
 from pickcell.conversions import image_array
-from pickcell.params import Param, ParameterError, declare_all, load_checkpoint_param
-from pickcell.qos import LATCHED
+from pickcell.params import WEIGHTS_DIR, Param, ParameterError, check_weights_path, declare_all, load_checkpoint_param, weights_folder
+from pickcell.qos import LATCHED, REQUESTS
 from pickcell_core.learning.device import DEVICES, resolve_device, set_threads
 from pickcell_core.learning.ursfo import load_discriminator, score
 from pickcell_interfaces.srv import ScoreTransitions
 
 PARAMS = (
     Param("checkpoint", "", "Path of the ursfo .safetensors checkpoint whose discriminator to serve"),
+    WEIGHTS_DIR,
     Param(
         "torch_threads", 1, "Torch intra-op threads of this process (scores a pair at a time beside the other nodes; 0: every core)", 0, 256
     ),
@@ -38,16 +40,21 @@ class DiscriminatorNode(Node):
         set_threads(p["torch_threads"])
         self.device = resolve_device(p["device"])
         self.disc = self.load(p["checkpoint"])
+        self.weights_dir = weights_folder(p["weights_dir"], p["checkpoint"])
         self.create_subscription(String, "discriminator/weights", self.on_weights, LATCHED)
-        self.srv = self.create_service(ScoreTransitions, "~/score_transitions", self.on_request)
+        self.srv = self.create_service(ScoreTransitions, "~/score_transitions", self.on_request, qos_profile=REQUESTS)
 
-    def load(self, path: str):
+    def load(self, path: str, source: str = "parameter 'checkpoint'"):
         """The discriminator of a checkpoint; ParameterError naming the problem."""
-        return load_checkpoint_param(self, path, lambda p: load_discriminator(p, self.device))
+        return load_checkpoint_param(self, path, source=source, load=lambda p: load_discriminator(p, self.device))
 
     def on_weights(self, msg: String) -> None:
+        refused = check_weights_path(msg.data, self.weights_dir)
+        if refused:
+            self.get_logger().error(f"kept the current weights: {refused}")
+            return
         try:
-            self.disc = self.load(msg.data)
+            self.disc = self.load(msg.data, "a path on discriminator/weights")
         except ParameterError as err:
             self.get_logger().error(f"kept the current weights: {err}")
             return

@@ -19,6 +19,7 @@ from typing import Annotated
 import typer
 
 from pickcell.choices import Critic, Exploration, Failure, Loss, Mode, Preset
+from pickcell.cli_support import DomainId
 
 train_app = typer.Typer(no_args_is_help=True, help="Train a pick policy: bc, dql or ursfo.")
 
@@ -32,6 +33,7 @@ Width = Annotated[
     ),
 ]
 CheckpointEvery = Annotated[int, typer.Option(min=1, help="Steps between checkpoints.")]
+KeepCheckpoints = Annotated[int, typer.Option(min=0, help="Checkpoints kept in --out, the newest (0: every one).")]
 InProcess = Annotated[bool, typer.Option("--in-process", help="Train on an in-process PickingCell, without ROS (default: the node graph).")]
 LogDir = Annotated[Path, typer.Option(help="Graph runs: where each node's output goes.")]
 FailureOpt = Annotated[
@@ -39,12 +41,12 @@ FailureOpt = Annotated[
 ]
 
 
-def _through_graph(algorithm: str, params: dict, out: Path, cells: int, obs_size: int, log_dir: Path, failure: str = "discard") -> None:
+def _through_graph(
+    algorithm: str, params: dict, out: Path, cells: int, obs_size: int, log_dir: Path, domain_id: int | None, failure: str = "discard"
+) -> None:
     """Run the trainer node with ``params`` over ``cells`` cells; exit with its code."""
-    import os
-
     from pickcell import bringup
-    from pickcell.cli_support import graph_errors
+    from pickcell.cli_support import graph_domain, graph_errors
     from pickcell_core.learning import checkpoint
 
     def value(v) -> str:
@@ -52,8 +54,7 @@ def _through_graph(algorithm: str, params: dict, out: Path, cells: int, obs_size
 
     args = [a for k, v in params.items() for a in ("-p", f"{k}:={value(v)}")]
     size = ["-p", f"obs_size:={obs_size}"]
-    domain = int(os.environ.get("ROS_DOMAIN_ID", 0)) or 1 + os.getpid() % 100
-    graph = bringup.Graph(cells=cells, actor="policy", domain_id=domain, log_dir=log_dir)
+    graph = bringup.Graph(cells=cells, actor="policy", domain_id=graph_domain(domain_id), log_dir=log_dir)
     graph.node_args = {"camera": size, "executor": [*size, "-p", f"failure:={failure}"], "policy": list(size)}
     if algorithm == "ursfo":
         graph.node_args["reward"] = ["-p", "use_discriminator:=true"]
@@ -82,15 +83,18 @@ def train_bc(
     max_demos: Annotated[int | None, typer.Option(min=1, help="Use only the first N episode bags.")] = None,
     seed: Annotated[int, typer.Option(min=0, help="Seeds sampling and the initial weights.")] = 0,
     checkpoint_every: CheckpointEvery = 1000,
+    keep_checkpoints: KeepCheckpoints = 0,
     device: Device = "auto",
     in_process: InProcess = False,
+    domain_id: DomainId = None,
     log_dir: LogDir = Path("runs/train-logs"),
 ) -> None:
     """Behavioural cloning from demonstration bags."""
     if not in_process:
         params = {"algorithm": "bc", "demos": demos.resolve(), "steps": steps, "out_dir": out.resolve(), "batch_size": batch, "lr": lr}
         params |= {"width": width, "augment": augment, "max_demos": max_demos or 0, "seed": seed}
-        _through_graph("bc", params | {"checkpoint_every": checkpoint_every, "device": device}, out, 0, 160, log_dir)
+        params |= {"checkpoint_every": checkpoint_every, "keep_checkpoints": keep_checkpoints, "device": device}
+        _through_graph("bc", params, out, 0, 160, log_dir, domain_id)
         return
     from pickcell_core.data.demos import demonstrations, episode_seeds
     from pickcell_core.learning.bc import BC, BCConfig
@@ -102,7 +106,7 @@ def train_bc(
         learner = BC(BCConfig(lr=lr, batch_size=batch, width=width, augment=augment, seed=seed), resolve_device(device))
         from pickcell_core.learning.train import train_bc as run
 
-        path = run(learner, data, steps, out, checkpoint_every, episode_seeds(demos, max_demos))
+        path = run(learner, data, steps, out, checkpoint_every, episode_seeds(demos, max_demos), keep_checkpoints=keep_checkpoints)
     except (FileNotFoundError, ValueError) as err:
         _fail(err)
     typer.echo(f"trained bc on {len(data)} picks of {data.episodes} episodes for {steps} steps: {path}")
@@ -156,9 +160,11 @@ def _rl_command(algorithm: str):
         first_seed: Annotated[int, typer.Option(min=0, help="Seed of the first training episode.")] = 0,
         seed: Annotated[int, typer.Option(min=0, help="Seeds exploration, sampling and the initial weights.")] = 0,
         checkpoint_every: CheckpointEvery = 10_000,
+        keep_checkpoints: KeepCheckpoints = 0,
         device: Device = "auto",
         in_process: InProcess = False,
         cells: Annotated[int, typer.Option(min=1, max=16, help="Graph runs: cells to learn from.")] = 1,
+        domain_id: DomainId = None,
         log_dir: LogDir = Path("runs/train-logs"),
     ) -> None:
         from pickcell_core.learning.dql import DQLConfig
@@ -196,16 +202,18 @@ def _rl_command(algorithm: str):
             options |= {"lambda2_schedule": lambda2, "lambda2_horizon_steps": lambda2_horizon}
         if not in_process:
             params = options | {"algorithm": algorithm, "steps": steps, "out_dir": out.resolve(), "checkpoint_every": checkpoint_every}
+            params["keep_checkpoints"] = keep_checkpoints
             params |= {"mode": mode.value, "failure": failure.value, "obs_size": size, "first_seed": first_seed, "device": device}
             params["cells"] = cells
             if expert_obs is not None:
                 params["expert_obs"] = expert_obs.resolve()
-            _through_graph(algorithm, params, out, cells, size, log_dir, failure.value)
+            _through_graph(algorithm, params, out, cells, size, log_dir, domain_id, failure.value)
             return
         rl = {
             "steps": steps,
             "out_dir": out,
             "checkpoint_every": checkpoint_every,
+            "keep_checkpoints": keep_checkpoints,
             "mode": mode.value,
             "failure": failure.value,
             "obs_size": size,

@@ -73,11 +73,36 @@ def declare_all(node: Node, params: tuple[Param, ...]) -> dict[str, object]:
     return values
 
 
-def load_checkpoint_param(node: Node, path: str, load: Callable[[Path], T]) -> T:
-    """``load(path)`` for a node's ``checkpoint`` parameter; ParameterError naming the problem."""
+def load_checkpoint_param(node: Node, path: str, load: Callable[[Path], T], source: str = "parameter 'checkpoint'") -> T:
+    """``load(path)`` for a node's ``checkpoint`` parameter (or the path that came from
+    ``source``); ParameterError naming the problem."""
     if not path:
         raise ParameterError(f"node '{node.get_name()}' needs parameter 'checkpoint' (-p checkpoint:=PATH.safetensors)")
     try:
         return load(Path(path))
-    except (FileNotFoundError, IsADirectoryError, ValueError) as err:  # CheckpointMismatchError is a ValueError
-        raise ParameterError(f"parameter 'checkpoint' of node '{node.get_name()}' ({path!r}): {err}") from err
+    except (FileNotFoundError, IsADirectoryError, ValueError) as err:  # the checkpoint's read and mismatch errors are ValueErrors
+        raise ParameterError(f"{source} of node '{node.get_name()}' ({path[:200]!r}): {err}") from err
+
+
+WEIGHTS_DIR = Param(
+    "weights_dir", "", "Only checkpoints under this folder are loaded from the weights topic (empty: the start-up checkpoint's folder)"
+)
+MAX_PATH_CHARS = 4096  # PATH_MAX on Linux
+
+
+def weights_folder(weights_dir: str, checkpoint: str) -> Path:
+    """The folder that paths announced on a weights topic must lie in (resolved)."""
+    return Path(weights_dir or Path(checkpoint).parent).resolve()
+
+
+def check_weights_path(path: str, folder: Path) -> str:
+    """Why a path announced on a weights topic is refused ('' if it is acceptable): too
+    long, not a .safetensors file, or outside ``folder`` (after resolving links and '..')."""
+    if not path or len(path) > MAX_PATH_CHARS or "\x00" in path:
+        return f"not a usable path ({len(path)} characters)"
+    resolved = Path(path).resolve()
+    if resolved.suffix != ".safetensors":
+        return f"{path[:200]!r} is not a .safetensors checkpoint"
+    if not resolved.is_relative_to(folder):
+        return f"{path[:200]!r} is outside the weights folder {folder}"
+    return ""

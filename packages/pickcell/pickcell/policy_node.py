@@ -5,7 +5,8 @@ Loads a bc/dql/ursfo checkpoint; greedy by default, exploring while a trainer se
 pixel drawn from softmax(Q / temperature), Boltzmann), ROS parameters changeable at run time. For every colour frame it acts on
 it publishes the Q map as a colour image (``policy/q_map``, rgb8, same stamp and frame
 as the observation; view it in rqt_image_view or Foxglove). A checkpoint path published
-on ``policy/weights`` (latched) replaces the weights without a restart.
+on ``policy/weights`` (latched) replaces the weights without a restart, if it lies in ``weights_dir`` (default:
+the start-up checkpoint's folder) and loads; otherwise the old weights stay.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from std_msgs.msg import Header, String
 from pickcell import runtime
 from pickcell.actor import OBS_SIZE, ActorNode
 from pickcell.conversions import image_msg
-from pickcell.params import Param, ParameterError, load_checkpoint_param
+from pickcell.params import WEIGHTS_DIR, Param, ParameterError, check_weights_path, load_checkpoint_param, weights_folder
 from pickcell.qos import LATCHED
 from pickcell_core.learning.device import DEVICES, resolve_device, set_threads
 from pickcell_core.learning.policy import QMapPolicy, choose_pixel
@@ -28,6 +29,7 @@ from pickcell_core.learning.policy import QMapPolicy, choose_pixel
 PARAMS = (
     OBS_SIZE,
     Param("checkpoint", "", "Path of the bc/dql/ursfo .safetensors checkpoint to act with"),
+    WEIGHTS_DIR,
     Param("epsilon", 0.0, "Probability of a uniformly random pixel instead of the arg-max (0: greedy)", 0.0, 1.0, runtime=True),
     Param("temperature", 0.0, "Boltzmann exploration: draw from softmax(Q / temperature) (0: arg-max)", 0.0, 1e6, runtime=True),
     Param("seed", 0, "Seeds the exploration (set: a new stream from this seed)", 0, 2**31 - 1, runtime=True),
@@ -59,14 +61,15 @@ class PolicyNode(ActorNode):
         set_threads(p["torch_threads"])
         self.device = resolve_device(p["device"])
         self.policy = self.load(p["checkpoint"])
+        self.weights_dir = weights_folder(p["weights_dir"], p["checkpoint"])
         self.epsilon, self.temperature, self.rng = p["epsilon"], p["temperature"], np.random.default_rng(p["seed"])
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.q_map_pub = self.create_publisher(Image, "policy/q_map", qos_profile_sensor_data)
         self.create_subscription(String, "policy/weights", self.on_weights, LATCHED)
 
-    def load(self, path: str) -> QMapPolicy:
+    def load(self, path: str, source: str = "parameter 'checkpoint'") -> QMapPolicy:
         """The policy of a checkpoint; ParameterError naming the problem."""
-        policy = load_checkpoint_param(self, path, lambda p: QMapPolicy.from_checkpoint(p, self.device))
+        policy = load_checkpoint_param(self, path, source=source, load=lambda p: QMapPolicy.from_checkpoint(p, self.device))
         if int(policy.meta.get("obs_size", self.obs_size)) != self.obs_size:
             raise ParameterError(f"checkpoint {path} was trained on {policy.meta['obs_size']} px frames, obs_size is {self.obs_size}")
         return policy
@@ -84,8 +87,12 @@ class PolicyNode(ActorNode):
         return SetParametersResult(successful=True)
 
     def on_weights(self, msg: String) -> None:
+        refused = check_weights_path(msg.data, self.weights_dir)
+        if refused:
+            self.get_logger().error(f"kept the current weights: {refused}")
+            return
         try:
-            self.policy = self.load(msg.data)
+            self.policy = self.load(msg.data, "a path on policy/weights")
         except ParameterError as err:
             self.get_logger().error(f"kept the current weights: {err}")
             return

@@ -93,6 +93,7 @@ PARAMS = (
     Param("d_lr", 4e-4, "ursfo: Adam learning rate of the discriminator", 1e-8, 1.0),
     Param("gp_weight", 10.0, "ursfo: gradient penalty weight on expert pairs", 0.0, 1000.0),
     Param("checkpoint_every", 10_000, "Steps between checkpoints", 1, 10**9),
+    Param("keep_checkpoints", 0, "Checkpoints kept in out_dir, the newest (0: every one)", 0, 10**6),
     Param("sync_every", 50, "Steps between weight announcements to the policy (and discriminator) nodes", 1, 10**9),
     Param("torch_threads", 0, "Torch intra-op threads of the learner (0: every core)", 0, 256),
     Param("share_cores", True, "dql/ursfo: the learner takes one torch thread fewer for each cell that is playing"),
@@ -153,9 +154,9 @@ class TrainerNode(Node):
         try:
             expert_obs = Path(p["expert_obs"]) if p["expert_obs"] else None
             self.learner = make_rl_learner(p["algorithm"], p, p["obs_size"], device, expert_obs)
-        except (FileNotFoundError, ValueError) as err:
+            self.run = RLRun(self.learner, self.out_dir, p["checkpoint_every"], p["obs_size"], self.meta, p["keep_checkpoints"])
+        except (FileNotFoundError, ValueError) as err:  # a checkpoint that cannot be read or does not fit is a ValueError
             raise ParameterError(f"node '{self.get_name()}': {err}") from err
-        self.run = RLRun(self.learner, self.out_dir, p["checkpoint_every"], p["obs_size"], self.meta)
         self.next_episode = self.run.episodes  # the seed index of the next episode to start
         self.cells = [CellStream() for _ in range(p["cells"])]
         frames_qos = QoSProfile(depth=FRAMES_KEPT, reliability=ReliabilityPolicy.BEST_EFFORT)
@@ -393,7 +394,21 @@ class TrainerNode(Node):
         def announce(path: Path) -> None:
             self.weights_pub.publish(String(data=str(path.resolve())))
 
-        path = train_bc(BC(cfg, self.bc_device), data, p["steps"], self.out_dir, p["checkpoint_every"], seeds, on_checkpoint=announce)
+        try:
+            learner = BC(cfg, self.bc_device)
+            path = train_bc(
+                learner,
+                data,
+                p["steps"],
+                self.out_dir,
+                p["checkpoint_every"],
+                seeds,
+                on_checkpoint=announce,
+                keep_checkpoints=p["keep_checkpoints"],
+            )
+        except ValueError as err:  # a checkpoint to resume from that cannot be read or does not fit
+            self.get_logger().error(str(err))
+            raise SystemExit(2) from err
         self.get_logger().info(f"trained bc on {len(data)} picks for {p['steps']} updates: {path}")
         raise SystemExit(0)
 

@@ -12,6 +12,8 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import torch
@@ -72,6 +74,17 @@ def load(path: Path, device: str | torch.device = "cpu") -> tuple[dict[str, torc
     return tensors, meta
 
 
+@contextmanager
+def restoring(path: Path) -> Iterator[None]:
+    """Around building or restoring from a checkpoint that was read: a missing key, a
+    tensor of the wrong shape or a value of the wrong type becomes a CheckpointReadError
+    naming the file, not a traceback."""
+    try:
+        yield
+    except (KeyError, TypeError, AttributeError, RuntimeError) as err:
+        raise CheckpointReadError(f"checkpoint {str(path)[:200]} is malformed: {type(err).__name__}: {str(err)[:300]}") from err
+
+
 def check_compatible(meta: dict, algorithm: str | tuple[str, ...] | None, shape: dict) -> None:
     """CheckpointMismatchError saying what differs between a checkpoint and the target."""
     problems = []
@@ -86,21 +99,30 @@ def check_compatible(meta: dict, algorithm: str | tuple[str, ...] | None, shape:
         raise CheckpointMismatchError("checkpoint does not fit: " + "; ".join(problems))
 
 
+def training_checkpoints(folder: Path) -> list[Path]:
+    """The training checkpoints (step_<N>.safetensors) in ``folder``, newest (highest N)
+    first; actor.safetensors (weights for the nodes, no optimiser) is not one."""
+    found = []
+    for path in Path(folder).glob(f"step_*{SUFFIX}"):
+        digits = path.stem.removeprefix("step_")
+        if digits.isdigit():
+            found.append((int(digits), path))
+    return [path for _, path in sorted(found, reverse=True)]
+
+
 def newest(folder: Path) -> Path | None:
-    """The training checkpoint (step_<N>) with the highest step in ``folder`` (by its
-    JSON), or None; actor.safetensors (weights for the nodes, no optimiser) is not one."""
-    best, best_step = None, -1
-    for meta_path in Path(folder).glob("step_*.json"):
-        tensors = meta_path.with_suffix(SUFFIX)
-        if not tensors.is_file():
-            continue
-        try:
-            step = int(json.loads(meta_path.read_text()).get("step", -1))
-        except (ValueError, json.JSONDecodeError):
-            continue
-        if step > best_step:
-            best, best_step = tensors, step
-    return best
+    """The newest training checkpoint in ``folder`` (highest step), or None."""
+    return next(iter(training_checkpoints(folder)), None)
+
+
+def prune(folder: Path, keep: int) -> list[Path]:
+    """Delete all but the ``keep`` newest training checkpoints of ``folder`` (0: keep all);
+    the paths deleted."""
+    old = training_checkpoints(folder)[keep:] if keep > 0 else []
+    for path in old:
+        path.with_suffix(".json").unlink(missing_ok=True)
+        path.unlink(missing_ok=True)
+    return old
 
 
 def optimizer_tensors(optimizer: torch.optim.Optimizer, prefix: str) -> tuple[dict[str, torch.Tensor], list[dict]]:

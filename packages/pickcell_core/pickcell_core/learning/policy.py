@@ -37,15 +37,16 @@ class QMapPolicy:
     def from_checkpoint(cls, path: Path, device: torch.device, width: float | None = None) -> QMapPolicy:
         """The policy of a bc/dql/ursfo checkpoint (its ``qnet.`` tensors)."""
         tensors, meta = checkpoint.load(path, device)
-        shape = meta.get("network", {})
         nets = []
-        for prefix in ("qnet.", "qnet2."):
-            state = {k[len(prefix) :]: v for k, v in tensors.items() if k.startswith(prefix)}
-            if state:
-                net = QMapNet(shape.get("width", 1.0) if width is None else width, shape.get("in_channels", 3))
-                checkpoint.check_compatible(meta, ALGORITHMS, net.shape())
-                net.load_state_dict(state)
-                nets.append(net)
+        with checkpoint.restoring(path):
+            shape = meta.get("network", {})
+            for prefix in ("qnet.", "qnet2."):
+                state = {k[len(prefix) :]: v for k, v in tensors.items() if k.startswith(prefix)}
+                if state:
+                    net = QMapNet(shape.get("width", 1.0) if width is None else width, shape.get("in_channels", 3))
+                    checkpoint.check_compatible(meta, ALGORITHMS, net.shape())
+                    net.load_state_dict(state)
+                    nets.append(net)
         if not nets:
             raise checkpoint.CheckpointMismatchError(f"{path} holds no Q network (no qnet. tensors)")
         policy = cls(*nets[:1], device, *nets[1:])

@@ -15,8 +15,8 @@ from pickcell_core.learning import checkpoint
 class RunLog:
     """One run's folder: ``metrics.jsonl``, ``tensorboard/``, ``step_<N>.safetensors`` (+ .json)."""
 
-    def __init__(self, out_dir: Path) -> None:
-        self.out_dir = Path(out_dir)
+    def __init__(self, out_dir: Path, keep_checkpoints: int = 0) -> None:
+        self.out_dir, self.keep_checkpoints = Path(out_dir), keep_checkpoints  # 0: keep every checkpoint
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self.tb = SummaryWriter(str(self.out_dir / "tensorboard"))
         self.jsonl = (self.out_dir / "metrics.jsonl").open("a")
@@ -31,19 +31,35 @@ class RunLog:
         self.jsonl.flush()
 
     def save(self, learner, extra: dict | None = None) -> Path:
-        """Checkpoint ``learner`` (its ``state()``) as step_<N>; the .safetensors path."""
+        """Checkpoint ``learner`` (its ``state()``) as step_<N>, then delete the oldest beyond
+        ``keep_checkpoints``; the .safetensors path."""
         tensors, meta = learner.state()
-        return checkpoint.save(self.out_dir / f"step_{learner.step:08d}", tensors, meta | (extra or {}))
+        path = checkpoint.save(self.out_dir / f"step_{learner.step:08d}", tensors, meta | (extra or {}))
+        checkpoint.prune(self.out_dir, self.keep_checkpoints)
+        return path
 
     def resume(self, learner) -> dict | None:
-        """Load the newest checkpoint of this folder into ``learner``; its metadata, or None."""
-        path = checkpoint.newest(self.out_dir)
-        if path is None:
-            return None
-        tensors, meta = checkpoint.load(path, learner.device)
-        learner.load_state(tensors, meta)
-        print(f"resumed {meta['algorithm']} at step {learner.step} from {path}", flush=True)
-        return meta
+        """Load the newest readable checkpoint of this folder into ``learner``; its metadata,
+        or None if the folder has none. An unreadable one (truncated, garbage) is skipped
+        with a message naming it; CheckpointReadError if none of them can be read."""
+        found = checkpoint.training_checkpoints(self.out_dir)
+        for path in found:
+            try:
+                tensors, meta = checkpoint.load(path, learner.device)
+                with checkpoint.restoring(path):
+                    learner.load_state(tensors, meta)
+            except (FileNotFoundError, checkpoint.CheckpointReadError) as err:
+                print(f"skipped an unreadable checkpoint: {err}", flush=True)
+                continue
+            skipped = found.index(path)
+            note = f" (the {skipped} newer one(s) cannot be read)" if skipped else ""
+            print(f"resumed {meta['algorithm']} at step {learner.step} from {path}{note}", flush=True)
+            return meta
+        if found:
+            raise checkpoint.CheckpointReadError(
+                f"none of the {len(found)} checkpoints in {self.out_dir} can be read; move them away or train into another folder"
+            )
+        return None
 
     def close(self) -> None:
         """Flush and close the files."""

@@ -9,7 +9,6 @@ Training episodes take seeds first_seed, first_seed + 1, ... (below the evaluati
 
 from __future__ import annotations
 
-import json
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -39,10 +38,11 @@ def train_bc(
     seeds_used: list[int],
     progress: bool = True,
     on_checkpoint: Callable[[Path], None] | None = None,
+    keep_checkpoints: int = 0,
 ) -> Path:
     """Train until ``learner.step == steps``; the last checkpoint's path (each one also
-    goes to ``on_checkpoint``)."""
-    log = RunLog(out_dir)
+    goes to ``on_checkpoint``; only the ``keep_checkpoints`` newest stay, 0: all)."""
+    log = RunLog(out_dir, keep_checkpoints)
     log.resume(learner)
     extra = {"obs_size": int(demos.obs.shape[1]), "seeds_used": sorted(set(seeds_used)), "demo_episodes": demos.episodes}
     path = None
@@ -115,11 +115,14 @@ class RLRun:
     """What each transition does to a DQL/URSfO run, wherever the transitions come from
     (an in-process cell here, the cells of the node graph in the trainer node): into the
     replay, an update when one is due, metrics, a checkpoint every ``checkpoint_every`` steps.
-    Resumes from the newest checkpoint in ``out_dir``; the replay starts empty."""
+    Resumes from the newest readable checkpoint in ``out_dir``; the replay starts empty.
+    Only the ``keep_checkpoints`` newest checkpoints stay (0: all)."""
 
-    def __init__(self, learner, out_dir: Path, checkpoint_every: int, obs_size: int, meta: Callable[[], dict]) -> None:
+    def __init__(
+        self, learner, out_dir: Path, checkpoint_every: int, obs_size: int, meta: Callable[[], dict], keep_checkpoints: int = 0
+    ) -> None:
         self.learner, self.checkpoint_every, self.meta = learner, checkpoint_every, meta
-        self.log = RunLog(out_dir)
+        self.log = RunLog(out_dir, keep_checkpoints)
         resumed = self.log.resume(learner) or {}
         self.episodes = int(resumed.get("episodes", 0))  # episodes finished, over every cell
         self.replay = ReplayBuffer(learner.cfg.replay_size, (obs_size, obs_size, 3), seed=learner.cfg.seed + self.episodes)
@@ -170,7 +173,7 @@ class RLRun:
     def close(self) -> Path | None:
         """Checkpoint the final step if it is not yet; close the logs; the last checkpoint."""
         newest = checkpoint.newest(self.log.out_dir)
-        if newest is None or json.loads(newest.with_suffix(".json").read_text())["step"] != self.learner.step:
+        if newest is None or newest.stem != f"step_{self.learner.step:08d}":
             self.save()
         self.log.close()
         return self.last_checkpoint or newest
@@ -189,6 +192,7 @@ def train_rl(
     on_eval: Callable[[int, dict], None] | None = None,
     progress: bool = True,
     failure: str = DEFAULT_FAILURE,
+    keep_checkpoints: int = 0,
 ) -> Path:
     """DQL or URSfO (``learner``: DQL or URSfO) for ``steps`` environment steps on an
     in-process cell under the failure rule ``failure``; evaluates greedily on ``eval_scenes``
@@ -205,6 +209,7 @@ def train_rl(
             "failure": failure,
             "seeds_used": list(range(first_seed, first_seed + run.episodes + 1)),
         },
+        keep_checkpoints,
     )
 
     def start_episode() -> None:

@@ -89,10 +89,11 @@ def load_discriminator(path, device: torch.device) -> Discriminator:
     shape = meta.get("discriminator")
     if meta.get("algorithm") != "ursfo" or shape is None:
         raise checkpoint.CheckpointMismatchError(f"{path} is a {meta.get('algorithm')!r} checkpoint without a discriminator (need ursfo)")
-    disc = Discriminator(int(shape["obs_size"]), int(shape["in_channels"])).to(device)
-    if disc.shape() != shape:
-        raise checkpoint.CheckpointMismatchError(f"discriminator is {shape} in {path}, {disc.shape()} here")
-    disc.load_state_dict({k[5:]: v for k, v in tensors.items() if k.startswith("disc.")})
+    with checkpoint.restoring(path):
+        disc = Discriminator(int(shape["obs_size"]), int(shape["in_channels"])).to(device)
+        if disc.shape() != shape:
+            raise checkpoint.CheckpointMismatchError(f"discriminator is {shape} in {path}, {disc.shape()} here")
+        disc.load_state_dict({k[5:]: v for k, v in tensors.items() if k.startswith("disc.")})
     return disc.eval()
 
 
