@@ -1,4 +1,5 @@
-"""Stopping the graph: the recorder on SIGTERM/SIGINT, `pickcell up` on Ctrl-C."""
+"""Stopping the graph: the recorder on SIGTERM/SIGINT (and what `pickcell bag repair`
+recovers after a SIGKILL), `pickcell up` on Ctrl-C."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ from rclpy.node import Node
 
 from pickcell import bringup
 from pickcell.qos import RESULTS
-from pickcell_core.data.bags import pickcell_typestore, read_messages
+from pickcell_core.data.bags import is_complete, pickcell_typestore, read_messages
 from pickcell_interfaces.msg import PickResult
 from pickcell_interfaces.srv import ResetScene
 
@@ -22,9 +23,11 @@ from .test_graph import ROOT
 pytestmark = pytest.mark.slow
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
-def test_recorder_closes_its_bag_within_2s_of_a_signal(tmp_path, sig):
-    domain = free_domain_id() + 3 + int(sig)
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT, signal.SIGKILL])
+def test_recorder_closes_its_bag_within_2s_of_a_signal_marked_incomplete(tmp_path, sig):
+    """SIGTERM/SIGINT: the bag is closed, readable, and marked incomplete (its episode
+    did not end); SIGKILL: no metadata.yaml, and `pickcell bag repair` recovers it."""
+    domain = free_domain_id() + 3 + int(sig) % 10
     graph = bringup.Graph(cells=1, actor="expert", domain_id=domain, log_dir=tmp_path / "logs", record_dir=tmp_path / "bags")
     rclpy.init(args=None, domain_id=domain)
     probe = Node("probe")
@@ -38,17 +41,26 @@ def test_recorder_closes_its_bag_within_2s_of_a_signal(tmp_path, sig):
             probe, lambda: any(i.node_name == "recorder" for i in probe.get_subscriptions_info_by_topic("/cell_0/pick_result")), graph=graph
         )
         future = client.call_async(ResetScene.Request(seed=2, mode="side"))
-        spin_until(probe, lambda: future.done() and len(results) >= 5, 120, graph)
+        picks = 5 if sig != signal.SIGKILL else 20  # a killed writer leaves its whole chunks (1 MB: ~13 frames)
+        spin_until(probe, lambda: future.done() and len(results) >= picks, 180, graph)
         recorder = graph.find(0, "recorder")
         start = time.monotonic()
         recorder.popen.send_signal(sig)
         recorder.popen.wait(timeout=10)
         assert time.monotonic() - start < 2.0
-        bag = tmp_path / "bags" / "cell_0" / "episode_0001_seed_2"
+        cut = tmp_path / "bags" / "cell_0" / "episode_0001_seed_2"
+        if sig == signal.SIGKILL:
+            assert not (cut / "metadata.yaml").exists()
+            repair = subprocess.run([str(BIN / "pickcell"), "bag", "repair", str(tmp_path / "bags")], capture_output=True, text=True)
+            assert repair.returncode == 0 and "repaired" in repair.stdout, repair.stderr
+        bag = cut.with_name(cut.name + "_incomplete")
+        assert not cut.exists() and bag.is_dir() and not is_complete(bag)
         store = pickcell_typestore([ROOT / "msgs_schema" / "pickcell_interfaces" / "msg"])
-        topics = [t for t, _, _ in read_messages(bag, store)]  # a complete, readable bag
-        # all that reached the recorder before the signal (the last result may still be on its way)
-        assert topics.count("/cell_0/pick_result") >= 4 and topics.count("/cell_0/camera/color/image_raw") >= 5
+        topics = [t for t, _, _ in read_messages(bag, store)]  # a readable bag
+        # all that reached the recorder before the signal (the last result may still be on its way; a
+        # killed writer loses the chunk it had not written yet)
+        least = (4, 5) if sig != signal.SIGKILL else (1, 10)
+        assert topics.count("/cell_0/pick_result") >= least[0] and topics.count("/cell_0/camera/color/image_raw") >= least[1]
     finally:
         graph.stop()
         probe.destroy_node()

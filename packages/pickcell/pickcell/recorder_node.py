@@ -3,7 +3,11 @@
 Subscribes to each topic in ``topics`` as soon as it appears in the graph (serialised,
 with the publishers' reliability), and writes ``output_dir/episode_NNNN_seed_S/``: a
 rosbag2 directory opened at each episode's start and closed at its end, so a crash
-loses at most the episode in progress. Stops cleanly on SIGINT/SIGTERM.
+loses at most the episode in progress. Each topic is stored with its publishers' QoS
+profiles (as ``ros2 bag record`` does), so that playback offers the same durability and
+reliability. A bag closed before its episode's end (the next episode started, or the
+recorder was stopped: a node of the cell died) is marked incomplete (``_incomplete``
+name, ``custom_data``). Stops cleanly on SIGINT/SIGTERM.
 """
 
 from __future__ import annotations
@@ -14,14 +18,15 @@ from ament_index_python.packages import get_package_share_directory
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
+from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 
 from pickcell import runtime
-from pickcell.bringup import RECORDED_TOPICS
 from pickcell.params import Param, ParameterError, declare_all
 from pickcell.qos import LATCHED
 from pickcell_core.data.bags import BagWriter, pickcell_typestore
 from pickcell_interfaces.msg import EpisodeEvent
 
+RECORDED_TOPICS = ("camera/color/image_raw", "camera/color/camera_info", "pick_result", "episode")  # the default
 PARAMS = (
     Param("output_dir", "", "Folder for the episode bags (required); each episode gets a new sub-folder"),
     Param("topics", list(RECORDED_TOPICS), "Topics to record, relative to the node's namespace"),
@@ -45,8 +50,9 @@ class RecorderNode(Node):
         self.typestore = pickcell_typestore([Path(get_package_share_directory("pickcell_interfaces")) / "msg"])
         self.bag: BagWriter | None = None
         self.close_timer = None
-        self.subscribed: dict[str, str] = {}  # topic -> type
-        self.pending: list[tuple[str, str, int, bytes]] = []
+        self.subscribed: dict[str, tuple[str, list[Qos]]] = {}  # topic -> type, its publishers' QoS
+        self.pending: list[tuple[str, int, bytes]] = []
+        self.ended = False  # the episode of the open bag ended
         self.create_subscription(EpisodeEvent, "episode", self.on_episode, LATCHED)
         self.create_timer(0.2, self.subscribe_new_topics)
 
@@ -69,47 +75,71 @@ class RecorderNode(Node):
                 reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
                 durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
             )
-            self.create_subscription(
-                getattr(module, name), topic, lambda raw, t=topic, m=msgtype: self.on_message(t, m, raw), qos, raw=True
-            )
-            self.subscribed[topic] = msgtype
+            self.create_subscription(getattr(module, name), topic, lambda raw, t=topic: self.on_message(t, raw), qos, raw=True)
+            self.subscribed[topic] = (msgtype, [bag_qos(i.qos_profile) for i in publishers])
             self.get_logger().info(f"recording {topic} [{msgtype}]")
 
-    def on_message(self, topic: str, msgtype: str, raw: bytes) -> None:
+    def on_message(self, topic: str, raw: bytes) -> None:
         now_ns = self.get_clock().now().nanoseconds
         if self.bag is not None:
-            self.bag.write(topic, msgtype, now_ns, raw)
+            msgtype, qos = self.subscribed[topic]
+            self.bag.write(topic, msgtype, now_ns, raw, qos)
         else:  # between episodes: keep the last moments, the next episode may claim them
-            self.pending = [m for m in self.pending if m[2] > now_ns - PENDING_NS] + [(topic, msgtype, now_ns, raw)]
+            self.pending = [m for m in self.pending if m[1] > now_ns - PENDING_NS] + [(topic, now_ns, raw)]
 
     def on_episode(self, msg: EpisodeEvent) -> None:
         if msg.event == EpisodeEvent.STARTED:
             self.close_bag()
             path = self.output_dir / f"episode_{msg.episode:04d}_seed_{msg.seed}"
-            self.bag = BagWriter(path, self.typestore)
+            self.bag, self.ended = BagWriter(path, self.typestore), False
             started_ns = Time.from_msg(msg.header.stamp).nanoseconds
-            for topic, msgtype, stamp_ns, raw in self.pending:  # arrived before this event did
+            for topic, stamp_ns, raw in self.pending:  # arrived before this event did
                 if stamp_ns >= started_ns:
-                    self.bag.write(topic, msgtype, stamp_ns, raw)
+                    msgtype, qos = self.subscribed[topic]
+                    self.bag.write(topic, msgtype, stamp_ns, raw, qos)
             self.pending = []
             self.get_logger().info(f"episode {msg.episode} (seed {msg.seed}, {msg.mode}) -> {path}")
         elif msg.event == EpisodeEvent.ENDED and self.bag is not None:
+            self.ended = True
             self.close_timer = self.create_timer(self.close_delay_s, self.close_bag)
 
     def close_bag(self) -> None:
-        """Finish the bag in progress, if any."""
+        """Finish the bag in progress, if any (marked incomplete if its episode did not end)."""
         if self.close_timer is not None:
             self.destroy_timer(self.close_timer)
             self.close_timer = None
-        if self.bag is not None:
-            self.bag.close()
-            self.get_logger().info(f"closed {self.bag.path}: {self.bag.counts}")
-            self.bag = None
+        if self.bag is None:
+            return
+        bag, self.bag = self.bag, None
+        path = bag.close(complete=self.ended)
+        if self.ended:
+            self.get_logger().info(f"closed {path}: {bag.counts}")
+        else:
+            self.get_logger().warning(f"closed {path}, marked incomplete (its episode did not end): {bag.counts}")
 
     def destroy_node(self) -> None:
         """Close the bag in progress before going (SIGINT/SIGTERM)."""
         self.close_bag()
         super().destroy_node()
+
+
+def bag_qos(profile: QoSProfile) -> Qos:
+    """A publisher's QoS profile as rosbag2 stores it (offered_qos_profiles)."""
+
+    def time(duration) -> QosTime:
+        return QosTime(*divmod(duration.nanoseconds, 1_000_000_000))
+
+    return Qos(
+        QosHistory(int(profile.history)),
+        profile.depth,
+        QosReliability(int(profile.reliability)),
+        QosDurability(int(profile.durability)),
+        time(profile.deadline),
+        time(profile.lifespan),
+        QosLiveliness(int(profile.liveliness)),
+        time(profile.liveliness_lease_duration),
+        profile.avoid_ros_namespace_conventions,
+    )
 
 
 def main() -> None:

@@ -2,7 +2,9 @@
 
 A bag folder holds one rosbag2 directory per episode (as `pickcell record-expert` and
 the recorder node write them). Message types are read from the bags themselves
-(rosbags' AnyReader), so no ROS install is needed.
+(rosbags' AnyReader), so no ROS install is needed. Bags of episodes that did not end
+(marked incomplete by the recorder) are left out with a warning naming them; a bag that
+cannot be read is a ValueError naming it.
 
 - Demonstrations (BC): each pick result paired with the colour frame it was chosen on
   (the result's ``frame_stamp``).
@@ -13,11 +15,16 @@ the recorder node write them). Message types are read from the bags themselves
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from rosbags.highlevel import AnyReader
+from rosbags.highlevel import AnyReader, AnyReaderError
+from rosbags.rosbag2 import ReaderError
+from rosbags.serde import SerdeError
+
+from pickcell_core.data.bags import is_complete
 
 COLOR_TOPIC = "camera/color/image_raw"
 RESULT_TOPIC = "pick_result"
@@ -36,11 +43,18 @@ class Demonstrations:
 
 
 def episode_bags(folder: Path) -> list[Path]:
-    """Every rosbag2 directory under ``folder`` (sorted), or FileNotFoundError."""
+    """Every rosbag2 directory of a whole episode under ``folder`` (sorted), or
+    FileNotFoundError; incomplete ones and directories without metadata (a killed
+    recorder's: ``pickcell bag repair``) are named in a warning."""
     folder = Path(folder)
-    bags = sorted(p.parent for p in folder.rglob("metadata.yaml"))
+    found = sorted(p.parent for p in folder.rglob("metadata.yaml"))
+    bags = [b for b in found if is_complete(b)]
+    unfinished = sorted({p.parent for p in folder.rglob("*.mcap")} - set(found))
+    if len(bags) < len(found) or unfinished:
+        names = [b.name for b in found if b not in bags] + [f"{b.name} (no metadata.yaml: pickcell bag repair)" for b in unfinished]
+        warnings.warn(f"left out {len(names)} incomplete episode bag(s) under {folder}: {', '.join(names)}", stacklevel=2)
     if not bags:
-        raise FileNotFoundError(f"no rosbag2 directory (with metadata.yaml) under {folder}")
+        raise FileNotFoundError(f"no rosbag2 directory of a whole episode (with metadata.yaml) under {folder}")
     return bags
 
 
@@ -62,11 +76,14 @@ def _stamp(header) -> tuple[int, int]:
 def _read(bag: Path, suffixes: tuple[str, ...]) -> dict[str, list]:
     """Deserialised messages of the topics ending in ``suffixes``, by suffix, in time order."""
     out: dict[str, list] = {s: [] for s in suffixes}
-    with AnyReader([bag]) as reader:
-        wanted = [c for c in reader.connections if c.topic.endswith(suffixes)]
-        for connection, _, raw in reader.messages(connections=wanted):
-            suffix = next(s for s in suffixes if connection.topic.endswith(s))
-            out[suffix].append(reader.deserialize(raw, connection.msgtype))
+    try:
+        with AnyReader([bag]) as reader:
+            wanted = [c for c in reader.connections if c.topic.endswith(suffixes)]
+            for connection, _, raw in reader.messages(connections=wanted):
+                suffix = next(s for s in suffixes if connection.topic.endswith(s))
+                out[suffix].append(reader.deserialize(raw, connection.msgtype))
+    except (AnyReaderError, ReaderError, SerdeError, OSError, ValueError, KeyError, EOFError) as err:
+        raise ValueError(f"bag {bag} cannot be read: {type(err).__name__}: {str(err)[:300]}") from err
     return out
 
 
