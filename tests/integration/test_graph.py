@@ -19,13 +19,15 @@ from rclpy.action import ActionClient, get_action_names_and_types
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from rosbags.rosbag2 import Reader
 from sensor_msgs.msg import Image
 from std_msgs.msg import Header
 
 from pickcell import bringup
 from pickcell.conversions import image_msg
 from pickcell.qos import LATCHED
-from pickcell_core.data.bags import pickcell_typestore, read_messages
+from pickcell.recorder_node import RECORDED_TOPICS
+from pickcell_core.data.bags import is_complete, pickcell_typestore, read_messages
 from pickcell_core.episode import run_episode
 from pickcell_core.sim.cell import PickingCell
 from pickcell_interfaces.action import ExecutePick
@@ -88,7 +90,7 @@ def test_expert_episode_through_the_graph_matches_in_process_and_is_recorded(gra
     ended: list[EpisodeEvent] = []
     probe.create_subscription(PickResult, f"{NS}/pick_result", results.append, 100)
     probe.create_subscription(EpisodeEvent, f"{NS}/episode", ended.append, LATCHED)
-    for topic in bringup.RECORDED_TOPICS:  # as `pickcell up` does: the recorder listens before the reset
+    for topic in RECORDED_TOPICS:  # as `pickcell up` does: the recorder listens before the reset
         name = f"{NS}/{topic}"
         spin_until(probe, lambda n=name: "recorder" in {i.node_name for i in probe.get_subscriptions_info_by_topic(n)}, 60, g)
     episode = reset(probe, seed=3)
@@ -404,3 +406,8 @@ def test_record_expert_writes_one_complete_bag_per_episode(tmp_path):
     for bag in bags:
         topics = [t for t, _, _ in read_messages(bag, store)]
         assert topics.count(f"{NS}/pick_result") == 42 and topics.count(f"{NS}/camera/color/image_raw") == 43
+        assert is_complete(bag)
+        with Reader(bag) as reader:  # the publishers' QoS, for playback
+            qos = {c.topic: c.ext.offered_qos_profiles for c in reader.connections}
+        assert [q.durability.name for q in qos[f"{NS}/episode"]] == ["TRANSIENT_LOCAL"]
+        assert [q.reliability.name for q in qos[f"{NS}/camera/color/image_raw"]] == ["BEST_EFFORT"]

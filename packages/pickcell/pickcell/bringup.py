@@ -24,13 +24,14 @@ from rclpy.node import Node
 
 from pickcell.conversions import OUTCOME_NAMES
 from pickcell.qos import LATCHED, RESULTS
+from pickcell.recorder_node import RECORDED_TOPICS
 from pickcell_core.episode import summary
 from pickcell_interfaces.msg import EpisodeEvent, PickResult
 from pickcell_interfaces.srv import ResetScene
 
-RECORDED_TOPICS = ("camera/color/image_raw", "camera/color/camera_info", "pick_result", "episode")  # the recorder's default
 STOP_GRACE_S = 5.0
 READY_TIMEOUT_S = 60.0
+DOMAIN_LISTEN_S = 1.5  # discovery on localhost answers well within this
 EPISODE_WATCHDOG_S = 900.0  # a hung graph, not physics: physics is bounded by step counts
 
 
@@ -51,6 +52,52 @@ def params_dir() -> Path:
 def isolated_env(domain_id: int) -> dict[str, str]:
     """Environment of a graph that sees no other graph and no network."""
     return {**os.environ, "ROS_DOMAIN_ID": str(domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+
+
+def init_ros(domain_id: int) -> None:
+    """rclpy for this process (the command's own driver node), localhost-only as its graph."""
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    rclpy.init(args=None, domain_id=domain_id)
+
+
+def nodes_seen(domain_id: int, listen_s: float = DOMAIN_LISTEN_S) -> list[str]:
+    """The ROS nodes (other than a probe of ours) that answer discovery on ``domain_id``
+    on this host within ``listen_s``."""
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    context = rclpy.Context()
+    rclpy.init(args=None, context=context, domain_id=domain_id)
+    try:
+        probe = rclpy.create_node("pickcell_domain_probe", context=context, enable_rosout=False, start_parameter_services=False)
+        deadline = time.monotonic() + listen_s
+        others: list[str] = []
+        while not others and time.monotonic() < deadline:
+            time.sleep(0.1)
+            others = [f"{ns.rstrip('/')}/{name}" for name, ns in probe.get_node_names_and_namespaces() if name != probe.get_name()]
+        probe.destroy_node()
+        return others
+    finally:
+        context.try_shutdown()
+
+
+def choose_domain(requested: int | None) -> tuple[int, str]:
+    """The ROS domain for a new graph and how it was chosen: ``requested`` (or the
+    environment's ROS_DOMAIN_ID) as given, with a warning if other nodes are on it already;
+    otherwise the first of 1 + pid % 100, 2 + ... (the ids 1-100: their ports stay below
+    Linux's ephemeral range) on which no other node is seen. GraphError if every one is taken."""
+    if requested is None and os.environ.get("ROS_DOMAIN_ID", "").isdigit():
+        requested = int(os.environ["ROS_DOMAIN_ID"])
+    if requested is not None:
+        others = nodes_seen(requested)
+        if others:
+            shown = ", ".join(others[:5]) + (" ..." if len(others) > 5 else "")
+            return requested, f"as given; warning: other nodes are on it ({shown}): graphs with the same namespaces cross-talk"
+        return requested, "as given"
+    start = os.getpid() % 100
+    for k in range(100):
+        domain = 1 + (start + k) % 100
+        if not nodes_seen(domain):
+            return domain, f"free: no other node seen on it in {DOMAIN_LISTEN_S:.1f} s"
+    raise GraphError("no free ROS domain among 1-100: every one has nodes on this host; pass --domain-id")
 
 
 @dataclass
@@ -230,7 +277,7 @@ def run(
     on_result: Callable[[int, PickResult], None] | None = None,
 ) -> None:
     """Start the graph, run ``episodes`` episodes on every cell, report each summary, stop."""
-    rclpy.init(args=None, domain_id=graph.domain_id)
+    init_ros(graph.domain_id)
     driver = Driver(graph.cells)
     try:
         graph.start()

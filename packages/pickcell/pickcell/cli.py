@@ -9,6 +9,7 @@ from typing import Annotated
 import typer
 
 from pickcell.choices import Actor, Failure, Mode, Policy, RenderPath
+from pickcell.cli_support import DomainId
 from pickcell.learning_cli import evaluate, train_app
 
 FAILURE_HELP = "What a failed attempt does: discard (takes the last-generated parcel away, as the paper's code) or keep."
@@ -70,11 +71,9 @@ def episode(
 
 
 def _graph_args(cells: int, domain_id: int | None, log_dir: Path) -> dict:
-    import os
+    from pickcell.cli_support import graph_domain
 
-    if domain_id is None:
-        domain_id = int(os.environ.get("ROS_DOMAIN_ID", 0)) or 1 + os.getpid() % 100
-    return {"cells": cells, "domain_id": domain_id, "log_dir": log_dir}
+    return {"cells": cells, "domain_id": graph_domain(domain_id), "log_dir": log_dir}
 
 
 @app.command()
@@ -87,7 +86,7 @@ def up(
     mode: Annotated[Mode, typer.Option(help="side: side picks only; side_top: top picks below z = 0.5 m.")] = Mode.side,
     failure: Annotated[Failure, typer.Option(help=FAILURE_HELP)] = Failure.discard,
     record: Annotated[Path | None, typer.Option(help="Record each cell's episodes as rosbag2 (MCAP) folders here.")] = None,
-    domain_id: Annotated[int | None, typer.Option(min=0, max=232, help="ROS_DOMAIN_ID of the graph (default: a free one).")] = None,
+    domain_id: DomainId = None,
     log_dir: Annotated[Path, typer.Option(help="Where each node's output goes.")] = Path("runs/up"),
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object per episode and cell.")] = False,
 ) -> None:
@@ -121,6 +120,7 @@ def record_expert(
     mode: Annotated[Mode, typer.Option(help="Pick mode.")] = Mode.side,
     failure: Annotated[Failure, typer.Option(help=FAILURE_HELP)] = Failure.discard,
     obs_size: Annotated[int, typer.Option(min=16, max=1024, help="Observation side, px (a multiple of 8 to train on).")] = 160,
+    domain_id: DomainId = None,
     log_dir: Annotated[Path, typer.Option(help="Where each node's output goes.")] = Path("runs/record-expert"),
 ) -> None:
     """Record expert episodes (observations, pick points, results) as bags, with a progress bar."""
@@ -133,15 +133,57 @@ def record_expert(
     graph = bringup.Graph(
         actor="expert",
         record_dir=out,
-        record_topics=list(bringup.RECORDED_TOPICS),
         node_args={"camera": size, "executor": [*size, "-p", f"failure:={failure.value}"], "expert": size},
-        **_graph_args(1, None, log_dir),
+        **_graph_args(1, domain_id, log_dir),
     )
     picked = []
     with tqdm(total=episodes * 42, unit="pick", desc="recording expert") as bar, graph_errors():
         on_summary = lambda s: picked.append(s["picked"])  # noqa: E731
         bringup.run(graph, episodes, seed, mode.value, obs_size, on_summary, on_result=lambda c, r: bar.update())
     typer.echo(f"recorded {episodes} episodes ({sum(picked)} parcels picked) under {out / 'cell_0'}")
+
+
+bag_app = typer.Typer(no_args_is_help=True, help="Episode bags: repair what a killed recorder left.")
+app.add_typer(bag_app, name="bag")
+
+
+@bag_app.command("repair")
+def bag_repair(
+    path: Annotated[Path, typer.Argument(help="A bag directory without metadata.yaml, or a folder of episode bags.")],
+) -> None:
+    """Rebuild metadata.yaml of bags whose recorder was killed (as `ros2 bag reindex`), from
+    the whole messages of their MCAP files; a bag without its episode's end is marked incomplete."""
+    import struct
+
+    from ament_index_python.packages import get_package_share_directory
+    from rosbags.serde import SerdeError
+
+    from pickcell_core.data.bags import pickcell_typestore, repair
+    from pickcell_interfaces.msg import EpisodeEvent
+
+    store = pickcell_typestore([Path(get_package_share_directory("pickcell_interfaces")) / "msg"])
+    event_type = "pickcell_interfaces/msg/EpisodeEvent"
+
+    def ended(topic: str, cdr: bytes) -> bool:
+        try:
+            return topic.endswith("/episode") and store.deserialize_cdr(cdr, event_type).event == EpisodeEvent.ENDED
+        except (SerdeError, ValueError, IndexError, struct.error):  # a cut or foreign message shows no end
+            return False
+
+    if not path.is_dir():
+        typer.echo(f"error: {path} is not a directory", err=True)
+        raise typer.Exit(2)
+    broken = sorted({p.parent for p in path.rglob("*.mcap") if not (p.parent / "metadata.yaml").is_file()})
+    if not broken:
+        typer.echo(f"nothing to repair under {path}: every bag has its metadata.yaml")
+        return
+    for bag in broken:
+        try:
+            repaired = repair(bag, store, ended)
+        except ValueError as err:
+            typer.echo(f"error: {err}", err=True)
+            raise typer.Exit(1) from err
+        typer.echo(f"repaired {repaired}")
 
 
 def main() -> None:

@@ -1,18 +1,37 @@
-"""What the command line's graph commands share: one way to report a failed graph."""
+"""What the command line's graph commands share: the --domain-id option and its default,
+one way to report a failed graph."""
 
 from __future__ import annotations
 
 from collections.abc import Iterator
 from contextlib import contextmanager
+from typing import Annotated
 
 import typer
 
-from pickcell import bringup
+DomainId = Annotated[
+    int | None,
+    typer.Option(
+        min=0, max=232, help="ROS_DOMAIN_ID of the graph (default: $ROS_DOMAIN_ID if set, else one with no other node on it, checked)."
+    ),
+]
+
+
+def graph_domain(requested: int | None) -> int:
+    """The domain a command's graph runs on, printed (stderr) with how it was chosen."""
+    from pickcell import bringup
+
+    with graph_errors():
+        domain, how = bringup.choose_domain(requested)
+    typer.echo(f"ROS domain {domain} ({how})", err=True)
+    return domain
 
 
 @contextmanager
 def graph_errors(interrupted: str = "interrupted: the graph was shut down") -> Iterator[None]:
     """A dead node or a graph that did not come up: exit 1 with the reason; Ctrl-C: exit 130."""
+    from pickcell import bringup
+
     try:
         yield
     except bringup.GraphError as err:
