@@ -25,7 +25,7 @@ from geometry_msgs.msg import Point
 from rclpy.action import ActionServer, GoalResponse
 from rclpy.executors import ExternalShutdownException, ShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Image, JointState
 from std_msgs.msg import ColorRGBA, Header
 from std_srvs.srv import Trigger
@@ -33,7 +33,7 @@ from std_srvs.srv import Trigger
 from pickcell import runtime
 from pickcell.conversions import OUTCOME_CODES, pose_msg, received_image
 from pickcell.params import Param, declare_all
-from pickcell.qos import LATCHED, RESULTS
+from pickcell.qos import LATCHED, REQUESTS, RESULTS
 from pickcell_core.sim.camera import Deprojector, observation_intrinsics
 from pickcell_core.sim.cell import PickingCell
 from pickcell_core.sim.kinematics import ARM_JOINTS
@@ -50,7 +50,6 @@ PARAMS = (
     ),
 )
 RESULT_TIMEOUT_S = 30  # a finished goal's result stays this long for a client to fetch
-GOAL_QUEUE = 100  # goal and result requests queued while a pick runs: a burst of goals gets an answer each
 DEPTH_FRAMES_KEPT = 4  # the newest depth frames received, by stamp: the rendered one is among them
 
 
@@ -74,12 +73,11 @@ class ExecutorNode(Node):
         self.joint_pub = self.create_publisher(JointState, "joint_states", 10)
         self.result_pub = self.create_publisher(PickResult, "pick_result", RESULTS)
         self.episode_pub = self.create_publisher(EpisodeEvent, "episode", LATCHED)
-        self.reset_srv = self.create_service(ResetScene, "reset_scene", self.on_reset)
-        self.capture_srv = self.create_service(Trigger, "capture_frame", self.on_capture_frame)
+        self.reset_srv = self.create_service(ResetScene, "reset_scene", self.on_reset, qos_profile=REQUESTS)
+        self.capture_srv = self.create_service(Trigger, "capture_frame", self.on_capture_frame, qos_profile=REQUESTS)
         # Finished goals are forgotten after RESULT_TIMEOUT_S (rclpy keeps them 15 min and
         # sends every one in each status message, which slows every later goal); goals that
         # cannot run are refused in the goal callback, so that they hold nothing.
-        queue = QoSProfile(depth=GOAL_QUEUE)
         self.refused_goals = 0
         self.action_server = ActionServer(
             self,
@@ -87,8 +85,8 @@ class ExecutorNode(Node):
             "execute_pick",
             execute_callback=self.on_execute,
             goal_callback=self.on_goal,
-            goal_service_qos_profile=queue,
-            result_service_qos_profile=queue,
+            goal_service_qos_profile=REQUESTS,
+            result_service_qos_profile=REQUESTS,
             result_timeout=RESULT_TIMEOUT_S,
         )
         # The camera side runs on a node of its own, spun by its own thread: a pick blocks
@@ -126,6 +124,7 @@ class ExecutorNode(Node):
             mode = validate_mode(request.mode)
         except ValueError as err:
             response.success, response.message = False, str(err)
+            self.get_logger().warning(f"refused reset (seed {request.seed}): {str(err)[:200]}")
             return response
         with self.lock:
             self.rendered.wait(timeout=self.capture_timeout_s)  # the last episode's last frame goes out before this one starts

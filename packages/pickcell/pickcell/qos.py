@@ -6,3 +6,6 @@ from rclpy.qos import DurabilityPolicy, QoSProfile
 LATCHED = QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 # Pick results: reliable, deep enough for a whole episode.
 RESULTS = QoSProfile(depth=100)
+# Requests of a service (and of an action's goal/result services): a burst of 100 waits
+# for its answers instead of the default queue of 10 dropping the rest unanswered.
+REQUESTS = QoSProfile(depth=100)

@@ -21,6 +21,7 @@ from rclpy.node import Node
 from pickcell import runtime
 from pickcell.conversions import OUTCOME_NAMES, image_array
 from pickcell.params import Param, declare_all
+from pickcell.qos import REQUESTS
 from pickcell_core.learning.style import shaped_reward, style_reward
 from pickcell_core.sim import constants as C
 from pickcell_core.task import task_reward
@@ -46,7 +47,7 @@ class RewardNode(Node):
         self.add_on_set_parameters_callback(self.on_set_parameters)
         # the discriminator's answer comes in on its own callback group while a request waits
         self.disc_client = self.create_client(ScoreTransitions, p["discriminator_service"], callback_group=MutuallyExclusiveCallbackGroup())
-        self.srv = self.create_service(ComputeReward, "compute_reward", self.on_request)
+        self.srv = self.create_service(ComputeReward, "compute_reward", self.on_request, qos_profile=REQUESTS)
 
     def on_set_parameters(self, params) -> SetParametersResult:
         for param in params:

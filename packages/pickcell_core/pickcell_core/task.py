@@ -35,7 +35,7 @@ def task_reward(success: bool, accuracy_error_m: float) -> float:
 def validate_mode(mode: object) -> str:
     """The mode, or ValueError naming the bad value and the valid ones."""
     if mode not in C.MODES:
-        raise ValueError(f"mode must be one of {C.MODES}, got {mode!r}")
+        raise ValueError(f"mode must be one of {C.MODES}, got {repr(mode)[:100]}")
     return str(mode)
 
 
