@@ -8,7 +8,8 @@ BIN := $(VENV)/bin
 export PATH := $(CURDIR)/$(BIN):$(PATH)
 
 PKG_FILES := $(wildcard packages/*/package.xml packages/*/setup.py packages/*/setup.cfg)
-IFACE_FILES := $(wildcard msgs_schema/*/package.xml msgs_schema/*/CMakeLists.txt msgs_schema/*/msg/* msgs_schema/*/srv/* msgs_schema/*/action/*)
+IFACE_FILES := $(wildcard msgs_schema/*/package.xml msgs_schema/*/CMakeLists.txt msgs_schema/*/msg/* msgs_schema/*/srv/* msgs_schema/*/action/*) \
+	$(wildcard venv_interfaces/*/package.xml venv_interfaces/*/CMakeLists.txt venv_interfaces/*/msg/*)
 # what `source install/setup.bash` would give colcon's CMake builds, from the venv
 COLCON_ENV := AMENT_PREFIX_PATH=$(CURDIR)/$(VENV) CMAKE_PREFIX_PATH=$(CURDIR)/$(VENV)
 
@@ -29,7 +30,7 @@ $(VENV)/.packages: $(VENV)/.deps $(PKG_FILES)
 	touch $@
 
 install/.built: $(VENV)/.deps $(PKG_FILES) $(IFACE_FILES)
-	$(COLCON_ENV) $(BIN)/colcon --log-base log build --symlink-install --base-paths packages msgs_schema \
+	$(COLCON_ENV) $(BIN)/colcon --log-base log build --symlink-install --base-paths packages msgs_schema venv_interfaces \
 		--build-base build --install-base install --event-handlers console_cohesion- summary- \
 		--cmake-args -DPython3_EXECUTABLE=$(CURDIR)/$(BIN)/python -DBUILD_TESTING=OFF
 	$(BIN)/python tools/link_workspace.py install

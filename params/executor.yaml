@@ -1,6 +1,6 @@
 # Parameters of the executor node (owns the cell's physics world and runs the picks).
 /**/executor:
   ros__parameters:
-    obs_size: 160                           # as the camera's
+    camera_wait_s: 60.0                     # wait this long at start-up for the camera's camera_info (size, intrinsics), s
     capture_timeout_s: 10.0                 # wait this long for the camera's frame, s
     failure: discard                        # what a failed attempt does: discard (the last-generated parcel goes; the paper's code) or keep

@@ -1,7 +1,6 @@
 # Parameters of the policy node (the learned Q-map actor).
 /**/policy:
   ros__parameters:
-    obs_size: 160                           # as the camera's and the checkpoint's
     checkpoint: ""                          # path of a bc/dql/ursfo .safetensors checkpoint (required)
     weights_dir: ""                         # policy/weights paths must lie here (empty: the checkpoint's folder)
     epsilon: 0.0                            # 0: greedy; the trainer raises it while exploring

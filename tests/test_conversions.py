@@ -7,6 +7,7 @@ import math
 import pytest
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Pose
+from std_msgs.msg import Header
 
 from pickcell.conversions import check_stamp, parcel_poses, pose_msg
 from pickcell_interfaces.msg import ParcelPoses
@@ -36,3 +37,23 @@ def test_parcel_poses_must_match_their_ids_be_finite_and_unit():
     for reason, msg in cases.items():
         with pytest.raises(ValueError, match=reason):
             parcel_poses(msg)
+
+
+def test_camera_info_gives_the_image_size_and_intrinsics_or_a_reason():
+    from pickcell.conversions import camera_info_msg, camera_intrinsics
+    from pickcell_core.sim.camera import observation_intrinsics
+
+    k = observation_intrinsics(64)
+    assert camera_intrinsics(camera_info_msg(k, Header())) == k
+    for bad, reason in (
+        (dict(height=64, width=80), "square"),
+        (dict(height=8, width=8), "16-1024"),
+        (dict(k=[math.nan, 0.0, 32.0, 0.0, 50.0, 32.0, 0.0, 0.0, 1.0]), "no pinhole"),
+        (dict(k=[-5.0, 0.0, 32.0, 0.0, 50.0, 32.0, 0.0, 0.0, 1.0]), "no pinhole"),
+        (dict(k=[50.0, 0.0, 900.0, 0.0, 50.0, 32.0, 0.0, 0.0, 1.0]), "no pinhole"),
+    ):
+        msg = camera_info_msg(k, Header())
+        for field, value in bad.items():
+            setattr(msg, field, value)
+        with pytest.raises(ValueError, match=reason):
+            camera_intrinsics(msg)

@@ -59,3 +59,15 @@ def test_compose_file_is_valid_and_has_one_service_per_node():
     for name, service in services.items():
         assert service["command"][:4] == ["ros2", "run", "pickcell", name]
         assert service["ipc"] == "host"
+
+
+def test_the_venvs_tf2_msgs_is_the_jazzy_type():
+    """venv_interfaces/tf2_msgs stands in for the package the index lacks: the TFMessage it
+    builds must hash as ROS 2 Jazzy's (rosbags' store of the Jazzy types), so that bags and
+    peers on a ROS install see the same type."""
+    import json
+
+    from rosbags.typesys import Stores, get_typestore
+
+    built = json.loads((ROOT / "install" / "tf2_msgs" / "share" / "tf2_msgs" / "msg" / "TFMessage.json").read_text())
+    assert built["type_hashes"][0]["hash_string"] == get_typestore(Stores.ROS2_JAZZY).hash_rihs01("tf2_msgs/msg/TFMessage")

@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pybullet as pb
 import pytest
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Pose
@@ -320,15 +321,23 @@ def test_a_launch_file_node_name_leaves_one_node_of_each_name(graph):
     """ros2 launch names a node with ``-r __node:=NAME``, a remap of every node of the
     process: the executor's camera-side helper keeps its own name."""
     g, probe = graph
-    cmd = [str(BIN / "executor"), "--ros-args", "-r", "__ns:=/launched", "-r", "__node:=executor"]
-    proc = subprocess.Popen(cmd, env=bringup.isolated_env(g.domain_id), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    procs = [  # the executor waits for its camera's camera_info
+        subprocess.Popen(
+            [str(BIN / name), "--ros-args", "-r", "__ns:=/launched", "-r", f"__node:={name}"],
+            env=bringup.isolated_env(g.domain_id),
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+        for name in ("camera", "executor")
+    ]
     try:
         names = lambda: [n for n, ns in probe.get_node_names_and_namespaces() if ns == "/launched"]  # noqa: E731
-        spin_until(probe, lambda: len(names()) >= 2, graph=g)
-        assert sorted(names()) == ["executor", "executor_camera_io"] and proc.poll() is None
+        spin_until(probe, lambda: len(names()) >= 3, graph=g)
+        assert sorted(names()) == ["camera", "executor", "executor_camera_io"] and all(p.poll() is None for p in procs)
     finally:
-        proc.terminate()
-        proc.wait(timeout=30)
+        for proc in procs:
+            proc.terminate()
+            proc.wait(timeout=30)
 
 
 def test_unknown_or_out_of_range_parameter_stops_the_node_with_its_name(tmp_path):
@@ -341,6 +350,11 @@ def test_unknown_or_out_of_range_parameter_stops_the_node_with_its_name(tmp_path
         [str(BIN / "camera"), "--ros-args", "-p", "render_path:=gpu"], env=env, capture_output=True, text=True, timeout=60
     )
     assert proc.returncode != 0 and "render_path" in proc.stderr and "fast" in proc.stderr
+    alone = [str(BIN / "executor"), "--ros-args", "-r", "__ns:=/nowhere", "-p", "camera_wait_s:=1.0", "-p", "obs_size:=64"]
+    proc = subprocess.run(alone, env=env, capture_output=True, text=True, timeout=60)
+    assert proc.returncode != 0 and "'obs_size'" in proc.stderr  # the camera's alone
+    proc = subprocess.run(alone[:-2], env=env, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "no camera_info on /nowhere/camera/depth/camera_info within 1 s" in proc.stderr
 
 
 @pytest.mark.slow
@@ -380,12 +394,16 @@ def test_two_cells_run_side_by_side_with_independent_scores(tmp_path):
 
 @pytest.mark.slow
 def test_record_expert_writes_one_complete_bag_per_episode(tmp_path):
+    """At 64 px, set on the camera alone: the executor and the expert take the size and the
+    intrinsics from its camera_info, and pick as the in-process cell does at 64 px."""
     proc = subprocess.run(
         [
             str(BIN / "pickcell"),
             "record-expert",
             "--episodes",
             "2",
+            "--obs-size",
+            "64",
             "--out",
             str(tmp_path / "bags"),
             "--seed",
@@ -403,11 +421,87 @@ def test_record_expert_writes_one_complete_bag_per_episode(tmp_path):
     store = pickcell_typestore([ROOT / "msgs_schema" / "pickcell_interfaces" / "msg"])
     bags = sorted((tmp_path / "bags" / "cell_0").iterdir())
     assert [b.name for b in bags] == ["episode_0001_seed_30", "episode_0002_seed_31"]
-    for bag in bags:
-        topics = [t for t, _, _ in read_messages(bag, store)]
+    for seed, bag in zip((30, 31), bags, strict=True):
+        messages = list(read_messages(bag, store))
+        topics = [t for t, _, _ in messages]
         assert topics.count(f"{NS}/pick_result") == 42 and topics.count(f"{NS}/camera/color/image_raw") == 43
         assert is_complete(bag)
+        frame = next(m for t, _, m in messages if t == f"{NS}/camera/color/image_raw")
+        info = next(m for t, _, m in messages if t == f"{NS}/camera/color/camera_info")
+        assert (frame.height, frame.width, info.height, info.width) == (64, 64, 64, 64)
+        cell = PickingCell(64)
+        local = run_episode(cell, "expert", seed, "side")
+        cell.close()
+        picks = [m for t, _, m in messages if t == f"{NS}/pick_result"]
+        assert [[p.row, p.col] for p in picks] == [a["pixel"] for a in local["per_attempt"]]
         with Reader(bag) as reader:  # the publishers' QoS, for playback
             qos = {c.topic: c.ext.offered_qos_profiles for c in reader.connections}
         assert [q.durability.name for q in qos[f"{NS}/episode"]] == ["TRANSIENT_LOCAL"]
         assert [q.reliability.name for q in qos[f"{NS}/camera/color/image_raw"]] == ["BEST_EFFORT"]
+
+
+@pytest.mark.slow
+def test_a_record_all_bag_has_the_viewer_topics_and_a_tf_tree_that_matches_pybullet(tmp_path):
+    """robot_description, tf_static, tf and joint_states in the bag with the publishers' QoS;
+    read with the mcap reader: the tree connects base_link to the camera's optical frame and
+    to the suction cup, whose pose from tf matches PyBullet's for the recorded joints within
+    1 mm at each pick."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    from pickcell_core.sim.frames import CAMERA_FRAME, compose
+    from pickcell_core.sim.world import World
+
+    args = ["record-expert", "--episodes", "1", "--record-all", "--seed", "40", "--out", str(tmp_path / "bags")]
+    proc = subprocess.run(
+        [str(BIN / "pickcell"), *args, "--log-dir", str(tmp_path / "logs")],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env=bringup.isolated_env(free_domain_id() + 6),
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    (bag,) = (tmp_path / "bags" / "cell_0").iterdir()
+    with Reader(bag) as reader:
+        qos = {c.topic: c.ext.offered_qos_profiles for c in reader.connections}
+    for topic in ("tf_static", "robot_description"):
+        assert [q.durability.name for q in qos[f"{NS}/{topic}"]] == ["TRANSIENT_LOCAL"], topic
+    assert [q.durability.name for q in qos[f"{NS}/tf"]] == ["VOLATILE"] and f"{NS}/joint_states" in qos
+    messages: dict[str, list] = {}
+    with next(bag.glob("*.mcap")).open("rb") as f:
+        for _, channel, message, decoded in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+            messages.setdefault(channel.topic.removeprefix(f"{NS}/"), []).append((message.log_time, decoded))
+    assert '<robot name="kr70">' in messages["robot_description"][0][1].data
+
+    def transforms(msg) -> list:
+        return [
+            (
+                t.header.frame_id,
+                t.child_frame_id,
+                (t.transform.translation.x, t.transform.translation.y, t.transform.translation.z),
+                (t.transform.rotation.x, t.transform.rotation.y, t.transform.rotation.z, t.transform.rotation.w),
+            )
+            for t in msg.transforms
+        ]
+
+    static = [t for _, m in messages["tf_static"] for t in transforms(m)]
+    camera, _ = compose(static, CAMERA_FRAME)
+    assert {(p, c) for p, c, _, _ in static} >= {("base_link", CAMERA_FRAME), ("flange", "suction_cup")}
+    assert np.allclose(camera, [-0.205, 0.859, 1.764])
+    picks = [t for t, _ in messages["pick_result"]]
+    assert len(picks) == 42
+    world = World()
+    joints = {(m.header.stamp.sec, m.header.stamp.nanosec): m for _, m in messages["joint_states"]}
+    checked = 0
+    for pick_ns in picks:  # the arm's state last sent before each pick's result
+        _, tf = max(((t, m) for t, m in messages["tf"] if t <= pick_ns), key=lambda x: x[0])
+        stamp = tf.transforms[0].header.stamp
+        state = joints[(stamp.sec, stamp.nanosec)]
+        assert len(state.velocity) == 6
+        world.reset_joints(np.array(state.position))
+        cup = pb.getLinkState(world.robot_id, world.cup_link, computeForwardKinematics=True, physicsClientId=world.client_id)[4]
+        from_tf, _ = compose(static + transforms(tf), "suction_cup")
+        assert np.linalg.norm(from_tf - np.array(cup)) < 1e-3, (from_tf, cup)
+        checked += 1
+    world.close()
+    assert checked == 42

@@ -6,8 +6,10 @@ it asks ``choose`` for a pixel and sends one goal carrying that stamp: for the n
 complete frame it has not acted on (the last few frames are kept, so that a stray part
 with a newer stamp does not hide the real frame; a frame whose goal the executor refused
 is not tried again, and with nothing left to act on the actor asks for a fresh one).
-Images of the wrong size or encoding, parcel poses that do not match their ids or are not finite, and
-anything stamped ahead of this node's clock are logged and dropped. A frame that came while
+The image size and intrinsics come from the camera's camera_info (latched): frames before
+it, or of another size, are dropped. Images of the wrong size or encoding, parcel poses that
+do not match their ids or are not finite, and anything stamped ahead of this node's clock
+are logged and dropped. A frame that came while
 no episode ran (the last one of an episode) is not acted on, in the next episode either.
 Started (or restarted) during an episode and given no frame to act on, it asks the executor
 for one (``capture_frame``), and so picks up the episode where it stands.
@@ -21,18 +23,18 @@ import time
 from rclpy.action import ActionClient
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
-from sensor_msgs.msg import Image
+from sensor_msgs.msg import CameraInfo, Image
 from std_srvs.srv import Trigger
 
-from pickcell.conversions import check_stamp, parcel_poses, received_image
+from pickcell.conversions import camera_intrinsics, check_stamp, parcel_poses, received_image
 from pickcell.params import Param, declare_all
-from pickcell.qos import LATCHED
+from pickcell.qos import LATCHED, LATCHED_LAST
+from pickcell_core.sim.camera import Intrinsics
 from pickcell_interfaces.action import ExecutePick
 from pickcell_interfaces.msg import EpisodeEvent, ParcelPoses
 
 FRESH_FRAME_AFTER_S = 1.0  # an episode without a frame to act on this long: ask for one (at most this often)
 FRAMES_KEPT = 4  # the newest stamps whose parts are kept
-OBS_SIZE = Param("obs_size", 160, "Side of the square observation, pixels (as the camera's)", 16, 1024)
 IMAGE_INPUTS = {
     "rgb": ("camera/color/image_raw", "rgb8"),
     "depth": ("camera/depth/image_raw", "32FC1"),
@@ -42,12 +44,13 @@ IMAGE_INPUTS = {
 
 class ActorNode(Node):
     """Base of the expert and policy nodes: subclasses name their ``parts``, their
-    parameters (``OBS_SIZE`` among them) and ``choose``."""
+    parameters and ``choose`` (and may set up for, or refuse, a camera in ``use_camera``)."""
 
     def __init__(self, name: str, parts: tuple[str, ...], params: tuple[Param, ...]) -> None:
         super().__init__(name)
         self.params = declare_all(self, params)
-        self.obs_size, self.parts = self.params["obs_size"], set(parts)
+        self.parts = set(parts)
+        self.intrinsics: Intrinsics | None = None  # the camera's, once its camera_info came and was accepted
         self.frames: dict[tuple[int, int], dict] = {}  # stamp -> parts received so far (the newest FRAMES_KEPT)
         self.between: set[tuple[int, int]] = set()  # stamps of frames that came while no episode ran
         self.tried: set[tuple[int, int]] = set()  # stamps of frames a goal was sent for
@@ -55,6 +58,7 @@ class ActorNode(Node):
         # Subscribed first, so that an episode's end is read before a frame that came with it
         # (callbacks ready together run in the order their subscriptions were made).
         self.create_subscription(EpisodeEvent, "episode", self.on_episode, LATCHED)
+        self.create_subscription(CameraInfo, "camera/color/camera_info", self.on_camera_info, LATCHED_LAST)
         for part in self.parts & IMAGE_INPUTS.keys():
             topic, encoding = IMAGE_INPUTS[part]
             callback = functools.partial(self.on_image, part=part, encoding=encoding)
@@ -71,6 +75,31 @@ class ActorNode(Node):
         """The pick pixel (row, col) for a complete frame, or None to send nothing."""
         raise NotImplementedError
 
+    def use_camera(self, intrinsics: Intrinsics) -> str:
+        """Set up for the images of a camera with these intrinsics; why this actor cannot
+        act on them ('' if it can)."""
+        return ""
+
+    def on_camera_info(self, msg: CameraInfo) -> None:
+        """Take the image size and intrinsics of the camera (when they change: frames of the
+        old size are forgotten); a camera_info that is no pinhole camera, or one the actor
+        cannot act on, is logged and leaves it without a camera."""
+        try:
+            intrinsics = camera_intrinsics(msg)
+        except ValueError as err:
+            self.get_logger().warning(f"dropped camera_info: {err}")
+            return
+        if intrinsics == self.intrinsics:
+            return
+        refused = self.use_camera(intrinsics)
+        if refused:
+            self.intrinsics = None
+            self.get_logger().error(f"not acting on this camera: {refused}")
+            return
+        self.intrinsics = intrinsics
+        self.frames.clear()
+        self.get_logger().info(f"camera: {intrinsics.width_px} px, fx {intrinsics.fx_px:.2f} px")
+
     def on_timer(self) -> None:
         """If an episode runs and for a second no goal ran and no frame to act on came (this
         actor was restarted mid-episode, the episode's first frame beat its start event, or
@@ -83,8 +112,11 @@ class ActorNode(Node):
         self.act()
 
     def on_image(self, msg: Image, part: str, encoding: str) -> None:
+        if self.intrinsics is None:
+            self.get_logger().warning(f"dropped {part} image: no usable camera_info yet", throttle_duration_sec=5.0)
+            return
         try:
-            array = received_image(msg, encoding, self.obs_size, self.get_clock().now().nanoseconds)
+            array = received_image(msg, encoding, self.intrinsics.width_px, self.get_clock().now().nanoseconds)
         except ValueError as err:
             self.get_logger().warning(f"dropped {part} image: {err}")
             return

@@ -213,6 +213,7 @@ class Driver(Node):
         self.episode_ids: dict[int, int] = {}
         self.results: dict[tuple[int, int], list[PickResult]] = {}  # (cell, episode id) -> results so far
         self.ended_s: dict[tuple[int, int], float] = {}  # (cell, episode id) -> when its end was seen
+        self.attempts: dict[tuple[int, int], int] = {}  # (cell, episode id) -> attempts, from its end event
         for c in range(cells):
             self.create_subscription(PickResult, f"/cell_{c}/pick_result", lambda m, c=c: self.on_result(c, m), RESULTS)
             self.create_subscription(EpisodeEvent, f"/cell_{c}/episode", lambda m, c=c: self.on_event(c, m), LATCHED)
@@ -223,6 +224,7 @@ class Driver(Node):
     def on_event(self, cell: int, msg: EpisodeEvent) -> None:
         if msg.event == EpisodeEvent.ENDED:
             self.ended_s.setdefault((cell, msg.episode), time.perf_counter())
+            self.attempts[(cell, msg.episode)] = msg.attempts
 
     def assign(self, cell: int, episode_id: int) -> None:
         """The reset of ``cell`` answered: its episode is ``episode_id``."""
@@ -230,12 +232,13 @@ class Driver(Node):
         self.episodes[cell].results = self.results.setdefault((cell, episode_id), [])
 
     def complete(self, cell: int) -> bool:
-        """The episode has ended and all its results are in."""
+        """The episode has ended and all its results are in (its end event says how many:
+        results travel on another topic and can come after the event)."""
         key, ep = (cell, self.episode_ids.get(cell)), self.episodes[cell]
         if key not in self.ended_s:
             return False
         ep.ended, ep.wall_s = True, self.ended_s[key] - ep.started_s
-        return len(ep.results) >= (ep.results[-1].step + 1 if ep.results else 0)
+        return len(ep.results) >= self.attempts[key]
 
 
 def wait_until(driver: Driver, graph: Graph, condition: Callable[[], bool], timeout_s: float, what: str) -> None:

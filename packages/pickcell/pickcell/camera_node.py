@@ -5,9 +5,11 @@ stepped). ``camera/render_scene`` (sent by the executor whenever the arm is out 
 camera's view) puts the copy into the executor's state and renders it; ``camera/capture``
 renders the latest state again under a new stamp (to look at: the executor picks only on
 the frames it asks for, and an actor asks it, through ``capture_frame``). Each frame
-publishes, with one stamp: colour, depth (32FC1, metres) and their camera_info
-(sensor-data QoS), and for the scripted expert (simulation only) the segmentation and the
-true parcel poses. Ids are the executor's body ids.
+publishes, with one stamp: colour and depth (32FC1, metres; sensor-data QoS) and their
+camera_info, and for the scripted expert (simulation only) the segmentation and the true
+parcel poses. Ids are the executor's body ids. The camera owns the cell's image size
+(``obs_size``): its camera_info, published at start-up too and latched, is where the
+executor and the actors read size and intrinsics from.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from std_srvs.srv import Trigger
 from pickcell import runtime
 from pickcell.conversions import camera_info_msg, image_msg, pose_msg
 from pickcell.params import Param, declare_all
+from pickcell.qos import LATCHED_LAST
 from pickcell_core.sim.camera import RENDER_PATHS, Camera
 from pickcell_core.sim.world import World
 from pickcell_interfaces.msg import ParcelPoses
@@ -44,13 +47,14 @@ class CameraNode(Node):
         self.camera = Camera(self.world.client_id, p["obs_size"], p["render_path"])
         self.episode: int | None = None
         self.color_pub = self.create_publisher(Image, "camera/color/image_raw", qos_profile_sensor_data)
-        self.color_info_pub = self.create_publisher(CameraInfo, "camera/color/camera_info", qos_profile_sensor_data)
+        self.color_info_pub = self.create_publisher(CameraInfo, "camera/color/camera_info", LATCHED_LAST)
         self.depth_pub = self.create_publisher(Image, "camera/depth/image_raw", qos_profile_sensor_data)
-        self.depth_info_pub = self.create_publisher(CameraInfo, "camera/depth/camera_info", qos_profile_sensor_data)
+        self.depth_info_pub = self.create_publisher(CameraInfo, "camera/depth/camera_info", LATCHED_LAST)
         self.segmentation_pub = self.create_publisher(Image, "camera/segmentation/image_raw", qos_profile_sensor_data)
         self.poses_pub = self.create_publisher(ParcelPoses, "parcel_poses", QoSProfile(depth=5))
         self.render_srv = self.create_service(RenderScene, "camera/render_scene", self.on_render_scene)
         self.capture_srv = self.create_service(Trigger, "camera/capture", self.on_capture)
+        self.publish_info(Header(stamp=self.get_clock().now().to_msg(), frame_id=self.frame_id))
         self.get_logger().info(f"camera up: {p['obs_size']} px, {p['render_path']} render path")
 
     def on_render_scene(self, request: RenderScene.Request, response: RenderScene.Response) -> RenderScene.Response:
@@ -87,15 +91,19 @@ class CameraNode(Node):
         response.success, response.message = True, f"{stamp.sec}.{stamp.nanosec:09d}"
         return response
 
+    def publish_info(self, header: Header) -> None:
+        """camera_info of the colour and depth images (one camera: the same intrinsics)."""
+        info = camera_info_msg(self.camera.intrinsics, header)
+        self.color_info_pub.publish(info)
+        self.depth_info_pub.publish(info)
+
     def publish_frame(self):
         """Render and publish colour, depth, camera_info, segmentation and poses; the stamp."""
         frame = self.camera.capture()
         header = Header(stamp=self.get_clock().now().to_msg(), frame_id=self.frame_id)
-        info = camera_info_msg(self.camera.intrinsics, header)
+        self.publish_info(header)
         self.color_pub.publish(image_msg(frame.rgb, "rgb8", header))
-        self.color_info_pub.publish(info)
         self.depth_pub.publish(image_msg(frame.depth_m, "32FC1", header))
-        self.depth_info_pub.publish(info)
         self.segmentation_pub.publish(image_msg(frame.segmentation, "32SC1", header))
         poses = ParcelPoses(header=Header(stamp=header.stamp, frame_id="base_link"))
         for body in self.world.parcels:

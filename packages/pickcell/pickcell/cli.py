@@ -120,6 +120,9 @@ def record_expert(
     mode: Annotated[Mode, typer.Option(help="Pick mode.")] = Mode.side,
     failure: Annotated[Failure, typer.Option(help=FAILURE_HELP)] = Failure.discard,
     obs_size: Annotated[int, typer.Option(min=16, max=1024, help="Observation side, px (a multiple of 8 to train on).")] = 160,
+    record_all: Annotated[
+        bool, typer.Option("--record-all", help="Also record joint_states, tf, tf_static, robot_description (for Foxglove, RViz).")
+    ] = False,
     domain_id: DomainId = None,
     log_dir: Annotated[Path, typer.Option(help="Where each node's output goes.")] = Path("runs/record-expert"),
 ) -> None:
@@ -130,10 +133,13 @@ def record_expert(
     from pickcell.cli_support import graph_errors
 
     size = ["-p", f"obs_size:={obs_size}"]
+    from pickcell.recorder_node import RECORDED_TOPICS, VIEWER_TOPICS
+
     graph = bringup.Graph(
         actor="expert",
         record_dir=out,
-        node_args={"camera": size, "executor": [*size, "-p", f"failure:={failure.value}"], "expert": size},
+        record_topics=[*RECORDED_TOPICS, *VIEWER_TOPICS] if record_all else None,
+        node_args={"camera": size, "executor": ["-p", f"failure:={failure.value}"]},
         **_graph_args(1, domain_id, log_dir),
     )
     picked = []

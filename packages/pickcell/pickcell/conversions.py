@@ -7,18 +7,21 @@ import math
 import numpy as np
 import pybullet as pb
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Point, Pose
+from geometry_msgs.msg import Point, Pose, Quaternion, TransformStamped, Vector3
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
+from tf2_msgs.msg import TFMessage
 
 from pickcell_core.sim import constants as C
 from pickcell_core.sim.camera import Intrinsics
+from pickcell_core.sim.frames import Transform
 from pickcell_core.sim.primitives import Outcome
 from pickcell_interfaces.msg import ParcelPoses, PickResult
 
 ENCODINGS = {"rgb8": (np.uint8, 3), "32FC1": (np.float32, 1), "32SC1": (np.int32, 1)}
 FUTURE_STAMP_TOLERANCE_S = 1.0  # a frame stamped later than the receiver's clock by more is refused
 UNIT_QUATERNION_TOLERANCE = 1e-3
+MIN_SIZE_PX, MAX_SIZE_PX = 16, 1024  # observation sides the nodes accept (the camera's obs_size range)
 
 
 OUTCOME_CODES = {o.value: getattr(PickResult, o.name) for o in Outcome}  # name -> PickResult constant
@@ -102,6 +105,30 @@ def camera_info_msg(k: Intrinsics, header: Header) -> CameraInfo:
         r=[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
         p=[fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0],
     )
+
+
+def camera_intrinsics(msg: CameraInfo) -> Intrinsics:
+    """The pinhole intrinsics of a camera_info, the one source of the cell's image size;
+    ValueError unless it is a square image of 16-1024 px with finite, positive focal
+    lengths and a principal point inside the image."""
+    size = int(msg.width)
+    if msg.height != msg.width or not MIN_SIZE_PX <= size <= MAX_SIZE_PX:
+        raise ValueError(f"camera_info is {msg.height}x{msg.width}: expected a square image of {MIN_SIZE_PX}-{MAX_SIZE_PX} px")
+    fx, cx, fy, cy = (float(msg.k[i]) for i in (0, 2, 4, 5))
+    if not all(math.isfinite(v) for v in (fx, fy, cx, cy)) or fx <= 0 or fy <= 0 or not (0 <= cx <= size and 0 <= cy <= size):
+        raise ValueError(f"camera_info has K = {list(msg.k)}: no pinhole camera of {size} px")
+    return Intrinsics(fx, fy, cx, cy, size, size)
+
+
+def tf_message(transforms: list[Transform], stamp: Time) -> TFMessage:
+    """tf2_msgs/TFMessage of (parent, child, translation_m, quaternion_xyzw) transforms."""
+    msg = TFMessage()
+    for parent, child, (x, y, z), (qx, qy, qz, qw) in transforms:
+        t = TransformStamped(header=Header(stamp=stamp, frame_id=parent), child_frame_id=child)
+        t.transform.translation = Vector3(x=float(x), y=float(y), z=float(z))
+        t.transform.rotation = Quaternion(x=float(qx), y=float(qy), z=float(qz), w=float(qw))
+        msg.transforms.append(t)
+    return msg
 
 
 def pose_msg(position_m: np.ndarray, quat_xyzw: tuple[float, float, float, float]) -> Pose:

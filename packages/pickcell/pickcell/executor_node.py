@@ -8,16 +8,20 @@ on); a goal for another frame, a pixel outside the image or NaN, or a goal after
 episode's end is refused in the goal callback (logged, with a count) and nothing moves; one
 accepted for a frame that a pick has replaced since is aborted with outcome REJECTED.
 ``capture_frame`` has the camera render the world again (an actor started mid-episode asks
-for it). Publishes
-``joint_states`` at every waypoint, every ``pick_result``, and ``episode`` start/end
-events, and has the camera render the world (sent in the request) whenever the arm is out of
-its view.
+for it). The image size and intrinsics are the camera's: read from its camera_info at
+start-up (waiting up to ``camera_wait_s``). Publishes ``joint_states`` (positions and
+velocities) and the arm's links on ``tf`` every 8 physics steps (30 Hz of simulated time
+while the world moves), ``tf_static`` (the fixed joints, base_link -> the camera's optical
+frame) and ``robot_description`` (the URDF) latched, every ``pick_result``, and ``episode``
+start/end events, and has the camera render the world (sent in the request) whenever the
+arm is out of its view.
 """
 
 from __future__ import annotations
 
 import math
 import threading
+from pathlib import Path
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -26,29 +30,33 @@ from rclpy.action import ActionServer, GoalResponse
 from rclpy.executors import ExternalShutdownException, ShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
-from sensor_msgs.msg import Image, JointState
-from std_msgs.msg import ColorRGBA, Header
+from rclpy.wait_for_message import wait_for_message
+from sensor_msgs.msg import CameraInfo, Image, JointState
+from std_msgs.msg import ColorRGBA, Header, String
 from std_srvs.srv import Trigger
+from tf2_msgs.msg import TFMessage
 
 from pickcell import runtime
-from pickcell.conversions import OUTCOME_CODES, pose_msg, received_image
-from pickcell.params import Param, declare_all
-from pickcell.qos import LATCHED, REQUESTS, RESULTS
-from pickcell_core.sim.camera import Deprojector, observation_intrinsics
+from pickcell.conversions import OUTCOME_CODES, camera_intrinsics, pose_msg, received_image, tf_message
+from pickcell.params import Param, ParameterError, declare_all
+from pickcell.qos import LATCHED, LATCHED_LAST, REQUESTS, RESULTS
+from pickcell_core.sim.camera import Deprojector, Intrinsics
 from pickcell_core.sim.cell import PickingCell
-from pickcell_core.sim.kinematics import ARM_JOINTS
+from pickcell_core.sim.frames import arm_transforms, camera_transform
+from pickcell_core.sim.kinematics import ARM_JOINTS, urdf_path
 from pickcell_core.task import DEFAULT_FAILURE, FAILURE_RULES, may_be_last_attempt, validate_mode
 from pickcell_interfaces.action import ExecutePick
 from pickcell_interfaces.msg import EpisodeEvent, PickResult
 from pickcell_interfaces.srv import RenderScene, ResetScene
 
 PARAMS = (
-    Param("obs_size", 160, "Side of the square observation, pixels (as the camera's)", 16, 1024),
+    Param("camera_wait_s", 60.0, "How long to wait at start-up for the camera's camera_info (image size, intrinsics), s", 1.0, 3600.0),
     Param("capture_timeout_s", 10.0, "How long to wait for the camera's frame after a capture request, s", 0.1, 600.0),
     Param(
         "failure", DEFAULT_FAILURE, "What a failed attempt does: discard (the last-generated parcel goes) or keep", choices=FAILURE_RULES
     ),
 )
+STATE_EVERY_STEPS = 8  # joint_states and tf every 8 physics steps: 30 Hz of simulated time while the arm moves
 RESULT_TIMEOUT_S = 30  # a finished goal's result stays this long for a client to fetch
 DEPTH_FRAMES_KEPT = 4  # the newest depth frames received, by stamp: the rendered one is among them
 
@@ -59,10 +67,11 @@ class ExecutorNode(Node):
     def __init__(self) -> None:
         super().__init__("executor")
         p = declare_all(self, PARAMS)
-        self.obs_size = p["obs_size"]
         self.capture_timeout_s, self.failure = p["capture_timeout_s"], p["failure"]
+        intrinsics = self.camera_intrinsics(p["camera_wait_s"])
+        self.obs_size = intrinsics.width_px
         self.cell = PickingCell(self.obs_size, "fast")
-        self.deprojector = Deprojector(observation_intrinsics(self.obs_size))
+        self.deprojector = Deprojector(intrinsics)
         self.episode_counter = 0
         self.lock = threading.Lock()  # one reset or pick at a time
         self.frame_arrived = threading.Condition()
@@ -71,6 +80,13 @@ class ExecutorNode(Node):
         self.render_requests = 0  # render requests sent
         self.first_valid_stamp: Time | None = None  # the frame rendered after the last change: the one to pick on
         self.joint_pub = self.create_publisher(JointState, "joint_states", 10)
+        self.tf_pub = self.create_publisher(TFMessage, "tf", 100)
+        self.tf_static_pub = self.create_publisher(TFMessage, "tf_static", LATCHED_LAST)
+        self.description_pub = self.create_publisher(String, "robot_description", LATCHED_LAST)
+        self.description_pub.publish(String(data=Path(urdf_path()).read_text()))
+        _, fixed = arm_transforms(self.cell.world.robot_id, self.cell.world.client_id)
+        self.tf_static_pub.publish(tf_message([*fixed, camera_transform()], self.get_clock().now().to_msg()))
+        self.cell.world.observer, self.cell.world.observe_every = self.publish_joints, STATE_EVERY_STEPS
         self.result_pub = self.create_publisher(PickResult, "pick_result", RESULTS)
         self.episode_pub = self.create_publisher(EpisodeEvent, "episode", LATCHED)
         self.reset_srv = self.create_service(ResetScene, "reset_scene", self.on_reset, qos_profile=REQUESTS)
@@ -103,6 +119,18 @@ class ExecutorNode(Node):
         self.io_thread = threading.Thread(target=self.spin_io, name="camera_io", daemon=True)
         self.io_thread.start()
         self.get_logger().info("executor up: waiting for reset_scene")
+
+    def camera_intrinsics(self, wait_s: float) -> Intrinsics:
+        """The image size and intrinsics of the cell's camera, from its latched camera_info;
+        ParameterError if none that makes sense comes within ``wait_s``."""
+        topic = self.resolve_topic_name("camera/depth/camera_info")
+        got, msg = wait_for_message(CameraInfo, self, topic, qos_profile=LATCHED_LAST, time_to_wait=wait_s)
+        if not got:
+            raise ParameterError(f"node 'executor': no camera_info on {topic} within {wait_s:.0f} s (is the camera of this cell running?)")
+        try:
+            return camera_intrinsics(msg)
+        except ValueError as err:
+            raise ParameterError(f"node 'executor': {topic}: {err}") from err
 
     # --- inputs --------------------------------------------------------------------
     def on_depth(self, msg: Image) -> None:
@@ -169,7 +197,6 @@ class ExecutorNode(Node):
 
             def feedback(waypoint: str) -> None:
                 goal_handle.publish_feedback(ExecutePick.Feedback(waypoint=waypoint))
-                self.publish_joints()
 
             # The next frame is rendered while the arm finishes its motion out of view; after
             # an attempt that can end the episode, after the end is announced (so that no
@@ -256,10 +283,16 @@ class ExecutorNode(Node):
         self.rendered.set()
 
     def publish_joints(self) -> None:
-        """sensor_msgs/JointState of the arm now."""
-        msg = JointState(header=Header(stamp=self.get_clock().now().to_msg(), frame_id="base_link"), name=list(ARM_JOINTS))
-        msg.position = [float(q) for q in self.cell.world.joint_positions()]
+        """The arm now: sensor_msgs/JointState (positions, velocities) and its links on tf,
+        with one stamp."""
+        world = self.cell.world
+        stamp = self.get_clock().now().to_msg()
+        msg = JointState(header=Header(stamp=stamp), name=list(ARM_JOINTS))
+        msg.position = [float(q) for q in world.joint_positions()]
+        msg.velocity = [float(v) for v in world.joint_velocities()]
         self.joint_pub.publish(msg)
+        moving, _ = arm_transforms(world.robot_id, world.client_id)
+        self.tf_pub.publish(tf_message(moving, stamp))
 
     def publish_episode(self, event: int) -> None:
         """Latched episode start/end event."""

@@ -1,18 +1,19 @@
 """expert: the scripted policy as an actor of the cell.
 
 For every new frame (depth, segmentation and parcel poses with one stamp) of an
-episode in progress, it sends one ``execute_pick`` goal carrying that stamp (see
-``pickcell.actor`` for what every actor shares).
+episode in progress, deprojected with the intrinsics of the camera's camera_info, it
+sends one ``execute_pick`` goal carrying that stamp (see ``pickcell.actor`` for what
+every actor shares).
 """
 
 from __future__ import annotations
 
 from pickcell import runtime
-from pickcell.actor import OBS_SIZE, ActorNode
+from pickcell.actor import ActorNode
 from pickcell_core.policies.expert import ScriptedExpert
-from pickcell_core.sim.camera import Deprojector, Frame, observation_intrinsics
+from pickcell_core.sim.camera import Deprojector, Frame, Intrinsics
 
-PARAMS = (OBS_SIZE,)
+PARAMS = ()  # none: the image size and intrinsics are the camera's (its camera_info)
 
 
 class ExpertNode(ActorNode):
@@ -20,7 +21,11 @@ class ExpertNode(ActorNode):
 
     def __init__(self) -> None:
         super().__init__("expert", ("rgb", "depth", "segmentation", "poses"), PARAMS)
-        self.deprojector = Deprojector(observation_intrinsics(self.obs_size))
+        self.deprojector: Deprojector | None = None
+
+    def use_camera(self, intrinsics: Intrinsics) -> str:
+        self.deprojector = Deprojector(intrinsics)  # depth pixels -> robot-frame points with this camera's intrinsics
+        return ""
 
     def choose(self, stamp: tuple[int, int], parts: dict) -> tuple[int, int] | None:
         frame = Frame(parts["rgb"], parts["depth"], self.deprojector.xyz(parts["depth"]), parts["segmentation"])

@@ -53,9 +53,8 @@ def _through_graph(
         return ("true" if v else "false") if isinstance(v, bool) else str(v)
 
     args = [a for k, v in params.items() for a in ("-p", f"{k}:={value(v)}")]
-    size = ["-p", f"obs_size:={obs_size}"]
     graph = bringup.Graph(cells=cells, actor="policy", domain_id=graph_domain(domain_id), log_dir=log_dir)
-    graph.node_args = {"camera": size, "executor": [*size, "-p", f"failure:={failure}"], "policy": list(size)}
+    graph.node_args = {"camera": ["-p", f"obs_size:={obs_size}"], "executor": ["-p", f"failure:={failure}"], "policy": []}
     if algorithm == "ursfo":
         graph.node_args["reward"] = ["-p", "use_discriminator:=true"]
     with graph_errors("interrupted: the graph was shut down (the run resumes from its newest checkpoint)"):

@@ -19,15 +19,15 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import Header, String
 
 from pickcell import runtime
-from pickcell.actor import OBS_SIZE, ActorNode
+from pickcell.actor import ActorNode
 from pickcell.conversions import image_msg
 from pickcell.params import WEIGHTS_DIR, Param, ParameterError, check_weights_path, load_checkpoint_param, weights_folder
 from pickcell.qos import LATCHED
 from pickcell_core.learning.device import DEVICES, resolve_device, set_threads
 from pickcell_core.learning.policy import QMapPolicy, choose_pixel
+from pickcell_core.sim.camera import Intrinsics
 
 PARAMS = (
-    OBS_SIZE,
     Param("checkpoint", "", "Path of the bc/dql/ursfo .safetensors checkpoint to act with"),
     WEIGHTS_DIR,
     Param("epsilon", 0.0, "Probability of a uniformly random pixel instead of the arg-max (0: greedy)", 0.0, 1.0, runtime=True),
@@ -70,9 +70,16 @@ class PolicyNode(ActorNode):
     def load(self, path: str, source: str = "parameter 'checkpoint'") -> QMapPolicy:
         """The policy of a checkpoint; ParameterError naming the problem."""
         policy = load_checkpoint_param(self, path, source=source, load=lambda p: QMapPolicy.from_checkpoint(p, self.device))
-        if int(policy.meta.get("obs_size", self.obs_size)) != self.obs_size:
-            raise ParameterError(f"checkpoint {path} was trained on {policy.meta['obs_size']} px frames, obs_size is {self.obs_size}")
+        size = self.intrinsics.width_px if self.intrinsics is not None else None
+        if size is not None and int(policy.meta.get("obs_size", size)) != size:
+            raise ParameterError(f"checkpoint {path} was trained on {policy.meta['obs_size']} px frames, the camera's are {size} px")
         return policy
+
+    def use_camera(self, intrinsics: Intrinsics) -> str:
+        trained = int(self.policy.meta.get("obs_size", intrinsics.width_px))
+        if trained != intrinsics.width_px:
+            return f"its images are {intrinsics.width_px} px, the checkpoint was trained on {trained} px frames"
+        return ""
 
     def on_set_parameters(self, params) -> SetParametersResult:
         for param in params:

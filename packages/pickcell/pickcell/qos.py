@@ -4,6 +4,11 @@ from rclpy.qos import DurabilityPolicy, QoSProfile
 
 # Episode start/end events: late joiners (a recorder, a restarted actor) get the last ones.
 LATCHED = QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# The last message only, latched: camera_info (published at start-up and with every frame,
+# so that a node that starts later learns the image size and intrinsics before the next
+# frame; a sensor-data subscriber, best effort and volatile, is compatible and gets it with
+# each frame), tf_static and robot_description (as tf2 and robot_state_publisher offer them).
+LATCHED_LAST = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 # Pick results: reliable, deep enough for a whole episode.
 RESULTS = QoSProfile(depth=100)
 # Requests of a service (and of an action's goal/result services): a burst of 100 waits

@@ -7,7 +7,9 @@ loses at most the episode in progress. Each topic is stored with its publishers'
 profiles (as ``ros2 bag record`` does), so that playback offers the same durability and
 reliability. A bag closed before its episode's end (the next episode started, or the
 recorder was stopped: a node of the cell died) is marked incomplete (``_incomplete``
-name, ``custom_data``). Stops cleanly on SIGINT/SIGTERM.
+name, ``custom_data``). A latched topic's last message (tf_static, robot_description,
+camera_info) opens every bag, as a subscriber joining then would get it. Stops cleanly on
+SIGINT/SIGTERM.
 """
 
 from __future__ import annotations
@@ -27,6 +29,8 @@ from pickcell_core.data.bags import BagWriter, pickcell_typestore
 from pickcell_interfaces.msg import EpisodeEvent
 
 RECORDED_TOPICS = ("camera/color/image_raw", "camera/color/camera_info", "pick_result", "episode")  # the default
+# --record-all: also what a viewer (Foxglove, RViz) needs to show the arm moving and the image placed
+VIEWER_TOPICS = ("joint_states", "tf", "tf_static", "robot_description")
 PARAMS = (
     Param("output_dir", "", "Folder for the episode bags (required); each episode gets a new sub-folder"),
     Param("topics", list(RECORDED_TOPICS), "Topics to record, relative to the node's namespace"),
@@ -53,6 +57,7 @@ class RecorderNode(Node):
         self.subscribed: dict[str, tuple[str, list[Qos]]] = {}  # topic -> type, its publishers' QoS
         self.pending: list[tuple[str, int, bytes]] = []
         self.ended = False  # the episode of the open bag ended
+        self.latched: dict[str, bytes] = {}  # the last message of each latched topic: every bag starts with it
         self.create_subscription(EpisodeEvent, "episode", self.on_episode, LATCHED)
         self.create_timer(0.2, self.subscribe_new_topics)
 
@@ -77,10 +82,14 @@ class RecorderNode(Node):
             )
             self.create_subscription(getattr(module, name), topic, lambda raw, t=topic: self.on_message(t, raw), qos, raw=True)
             self.subscribed[topic] = (msgtype, [bag_qos(i.qos_profile) for i in publishers])
+            if latched and msgtype != "pickcell_interfaces/msg/EpisodeEvent":  # (events: each bag has its own)
+                self.latched.setdefault(topic, b"")
             self.get_logger().info(f"recording {topic} [{msgtype}]")
 
     def on_message(self, topic: str, raw: bytes) -> None:
         now_ns = self.get_clock().now().nanoseconds
+        if topic in self.latched:
+            self.latched[topic] = raw
         if self.bag is not None:
             msgtype, qos = self.subscribed[topic]
             self.bag.write(topic, msgtype, now_ns, raw, qos)
@@ -93,6 +102,11 @@ class RecorderNode(Node):
             path = self.output_dir / f"episode_{msg.episode:04d}_seed_{msg.seed}"
             self.bag, self.ended = BagWriter(path, self.typestore), False
             started_ns = Time.from_msg(msg.header.stamp).nanoseconds
+            fresh = {topic for topic, stamp_ns, _ in self.pending if stamp_ns >= started_ns}  # written below
+            for topic, raw in self.latched.items():  # what a late subscriber gets: tf_static, robot_description, ...
+                if raw and topic not in fresh:
+                    msgtype, qos = self.subscribed[topic]
+                    self.bag.write(topic, msgtype, started_ns, raw, qos)
             for topic, stamp_ns, raw in self.pending:  # arrived before this event did
                 if stamp_ns >= started_ns:
                     msgtype, qos = self.subscribed[topic]

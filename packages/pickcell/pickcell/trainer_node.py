@@ -31,14 +31,14 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import Image
+from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header, String
 from tqdm import tqdm
 
 from pickcell import runtime
 from pickcell.conversions import OUTCOME_NAMES, image_msg, received_image
 from pickcell.params import Param, ParameterError, declare_all
-from pickcell.qos import LATCHED, RESULTS
+from pickcell.qos import LATCHED, LATCHED_LAST, RESULTS
 from pickcell_core.learning import checkpoint
 from pickcell_core.learning.device import DEVICES, resolve_device, seed_everything, set_threads
 from pickcell_core.learning.evaluate import EVAL_FIRST_SEED
@@ -164,6 +164,7 @@ class TrainerNode(Node):
         for c in range(p["cells"]):
             ns = f"/cell_{c}"
             self.create_subscription(Image, f"{ns}/camera/color/image_raw", lambda m, c=c: self.on_frame(c, m), frames_qos)
+            self.create_subscription(CameraInfo, f"{ns}/camera/color/camera_info", lambda m, c=c: self.on_camera_info(c, m), LATCHED_LAST)
             self.create_subscription(PickResult, f"{ns}/pick_result", lambda m, c=c: self.on_result(c, m), RESULTS)
             self.create_subscription(EpisodeEvent, f"{ns}/episode", lambda m, c=c: self.on_episode(c, m), LATCHED)
             self.resets.append(self.create_client(ResetScene, f"{ns}/reset_scene"))
@@ -173,6 +174,7 @@ class TrainerNode(Node):
             self.weights_pubs.append(self.create_publisher(String, f"{ns}/policy/weights", LATCHED))
         self.disc_weights_pub = self.create_publisher(String, "/discriminator/weights", LATCHED)
         self.sent_epsilon = self.sent_lambda2 = None
+        self.wrong_cameras: set[int] = set()  # cells whose camera_info is not of obs_size
         self.dropped = 0
         self.exit_code: int | None = None  # set by a callback that must stop the run
         self.bar = tqdm(total=p["steps"], initial=self.learner.step, unit="step", desc=p["algorithm"])
@@ -262,6 +264,15 @@ class TrainerNode(Node):
             cell.ended, cell.ended_s, cell.attempts = True, time.monotonic(), msg.attempts
 
     # --- transitions
+    def on_camera_info(self, c: int, msg: CameraInfo) -> None:
+        """A cell whose camera sends another image size than the learner's obs_size is named
+        (its frames are dropped: a network takes one input size)."""
+        if (msg.height, msg.width) != (self.p["obs_size"],) * 2 and c not in self.wrong_cameras:
+            self.wrong_cameras.add(c)
+            self.get_logger().error(
+                f"/cell_{c}'s camera sends {msg.height}x{msg.width} px images, this run learns on {self.p['obs_size']} px"
+            )
+
     def on_frame(self, c: int, msg: Image) -> None:
         try:
             frame = received_image(msg, "rgb8", self.p["obs_size"], self.get_clock().now().nanoseconds)

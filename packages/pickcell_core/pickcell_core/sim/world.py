@@ -14,6 +14,8 @@ wakes its column, not the whole wall.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import pybullet as pb
 
@@ -46,6 +48,10 @@ class World:
 
     def __init__(self) -> None:
         self.client_id = pb.connect(pb.DIRECT)
+        # Called every ``observe_every`` physics steps (a node publishes the arm's state at a
+        # steady rate of simulated time); kept across rebuilds.
+        self.observer: Callable[[], None] | None = None
+        self.observe_every = 1
         self.rebuild()
 
     def rebuild(self) -> None:
@@ -96,6 +102,8 @@ class World:
             self.sim_steps += 1
             if self._maybe_moving and self.sim_steps % REST_CHECK_EVERY_STEPS == 0:
                 self._sleep_if_at_rest()
+            if self.observer is not None and self.sim_steps % self.observe_every == 0:
+                self.observer()
 
     def begin_hold(self, parcel: int) -> None:
         """The cup took ``parcel``."""
@@ -212,6 +220,11 @@ class World:
         """Current arm joint angles (rad)."""
         states = pb.getJointStates(self.robot_id, self.arm_joints, physicsClientId=self.client_id)
         return np.array([s[0] for s in states])
+
+    def joint_velocities(self) -> np.ndarray:
+        """Current arm joint speeds (rad/s)."""
+        states = pb.getJointStates(self.robot_id, self.arm_joints, physicsClientId=self.client_id)
+        return np.array([s[1] for s in states])
 
     def reset_joints(self, joints_rad: np.ndarray) -> None:
         """Teleport the arm to ``joints_rad`` at rest and hold it there."""

@@ -1,0 +1,25 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>tf2_msgs</name>
+  <version>0.36.0</version>
+  <description>
+    The TFMessage type of ROS 2 Jazzy's tf2_msgs, for the venv only: the Python package index has no
+    tf2_msgs wheel. Built by `make setup` into install/; a ROS install uses its own tf2_msgs (the Docker
+    image does not copy this folder). Same field definition, so the same type hash (tested).
+  </description>
+  <maintainer email="maintainers@pickcell.dev">pickcell maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <buildtool_depend>ament_cmake</buildtool_depend>
+  <buildtool_depend>rosidl_default_generators</buildtool_depend>
+
+  <depend>geometry_msgs</depend>
+
+  <exec_depend>rosidl_default_runtime</exec_depend>
+  <member_of_group>rosidl_interface_packages</member_of_group>
+
+  <export>
+    <build_type>ament_cmake</build_type>
+  </export>
+</package>
