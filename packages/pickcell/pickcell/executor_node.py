@@ -10,8 +10,8 @@ accepted for a frame that a pick has replaced since is aborted with outcome REJE
 ``capture_frame`` has the camera render the world again (an actor started mid-episode asks
 for it). The image size and intrinsics are the camera's: read from its camera_info at
 start-up (waiting up to ``camera_wait_s``). Publishes ``joint_states`` (positions and
-velocities) and the arm's links on ``tf`` every 8 physics steps (30 Hz of simulated time
-while the world moves), ``tf_static`` (the fixed joints, base_link -> the camera's optical
+velocities) and the arm's links on ``tf`` at ``state_rate_hz`` of simulated time while the
+world moves (30 Hz: every 8 physics steps; 0: at each waypoint), ``tf_static`` (the fixed joints, base_link -> the camera's optical
 frame) and ``robot_description`` (the URDF) latched, every ``pick_result``, and ``episode``
 start/end events, and has the camera render the world (sent in the request) whenever the
 arm is out of its view.
@@ -40,6 +40,7 @@ from pickcell import runtime
 from pickcell.conversions import OUTCOME_CODES, camera_intrinsics, pose_msg, received_image, tf_message
 from pickcell.params import Param, ParameterError, declare_all
 from pickcell.qos import LATCHED, LATCHED_LAST, REQUESTS, RESULTS
+from pickcell_core.sim import constants as C
 from pickcell_core.sim.camera import Deprojector, Intrinsics
 from pickcell_core.sim.cell import PickingCell
 from pickcell_core.sim.frames import arm_transforms, camera_transform
@@ -51,12 +52,18 @@ from pickcell_interfaces.srv import RenderScene, ResetScene
 
 PARAMS = (
     Param("camera_wait_s", 60.0, "How long to wait at start-up for the camera's camera_info (image size, intrinsics), s", 1.0, 3600.0),
+    Param(
+        "state_rate_hz",
+        30.0,
+        "joint_states and tf per second of simulated time while the world moves (0: at each waypoint only)",
+        0.0,
+        1.0 / C.TIME_STEP_S,
+    ),
     Param("capture_timeout_s", 10.0, "How long to wait for the camera's frame after a capture request, s", 0.1, 600.0),
     Param(
         "failure", DEFAULT_FAILURE, "What a failed attempt does: discard (the last-generated parcel goes) or keep", choices=FAILURE_RULES
     ),
 )
-STATE_EVERY_STEPS = 8  # joint_states and tf every 8 physics steps: 30 Hz of simulated time while the arm moves
 RESULT_TIMEOUT_S = 30  # a finished goal's result stays this long for a client to fetch
 DEPTH_FRAMES_KEPT = 4  # the newest depth frames received, by stamp: the rendered one is among them
 
@@ -86,7 +93,10 @@ class ExecutorNode(Node):
         self.description_pub.publish(String(data=Path(urdf_path()).read_text()))
         _, fixed = arm_transforms(self.cell.world.robot_id, self.cell.world.client_id)
         self.tf_static_pub.publish(tf_message([*fixed, camera_transform()], self.get_clock().now().to_msg()))
-        self.cell.world.observer, self.cell.world.observe_every = self.publish_joints, STATE_EVERY_STEPS
+        self.state_rate_hz = p["state_rate_hz"]
+        if self.state_rate_hz > 0:
+            self.cell.world.observer = self.publish_joints
+            self.cell.world.observe_every = max(1, round(1.0 / (self.state_rate_hz * C.TIME_STEP_S)))
         self.result_pub = self.create_publisher(PickResult, "pick_result", RESULTS)
         self.episode_pub = self.create_publisher(EpisodeEvent, "episode", LATCHED)
         self.reset_srv = self.create_service(ResetScene, "reset_scene", self.on_reset, qos_profile=REQUESTS)
@@ -197,6 +207,8 @@ class ExecutorNode(Node):
 
             def feedback(waypoint: str) -> None:
                 goal_handle.publish_feedback(ExecutePick.Feedback(waypoint=waypoint))
+                if self.state_rate_hz == 0:
+                    self.publish_joints()
 
             # The next frame is rendered while the arm finishes its motion out of view; after
             # an attempt that can end the episode, after the end is announced (so that no

@@ -54,7 +54,10 @@ def _through_graph(
 
     args = [a for k, v in params.items() for a in ("-p", f"{k}:={value(v)}")]
     graph = bringup.Graph(cells=cells, actor="policy", domain_id=graph_domain(domain_id), log_dir=log_dir)
-    graph.node_args = {"camera": ["-p", f"obs_size:={obs_size}"], "executor": ["-p", f"failure:={failure}"], "policy": []}
+    # A training cell sends its arm's state at each waypoint only: no one views it, and 30 Hz of
+    # joint_states and tf makes an episode's physics ≈ 30 % slower (4.5 -> 5.9 s, measured).
+    executor = ["-p", f"failure:={failure}", "-p", "state_rate_hz:=0.0"]
+    graph.node_args = {"camera": ["-p", f"obs_size:={obs_size}"], "executor": executor, "policy": []}
     if algorithm == "ursfo":
         graph.node_args["reward"] = ["-p", "use_discriminator:=true"]
     with graph_errors("interrupted: the graph was shut down (the run resumes from its newest checkpoint)"):
