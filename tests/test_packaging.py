@@ -11,16 +11,18 @@ from pathlib import Path
 import pytest
 import yaml
 
+from pickcell.cell_nodes import ACTORS, CELL_NODES, RECORDER
+
 ROOT = Path(__file__).resolve().parents[1]
-NODES = ("executor", "camera", "reward", "expert", "policy", "recorder")
+NODES = (*CELL_NODES, *ACTORS, RECORDER)
 
 
 def test_launch_file_starts_every_cell_node_with_its_params():
+    """The launch file takes the cell's nodes from pickcell.cell_nodes, as bringup does."""
     tree = ast.parse((ROOT / "packages/pickcell/launch/cell.launch.py").read_text())
-    assigns = [n for n in ast.walk(tree) if isinstance(n, ast.Assign) and isinstance(n.targets[0], ast.Name)]
-    tables = {n.targets[0].id: ast.literal_eval(n.value) for n in assigns if n.targets[0].id in ("NODES", "ACTORS")}
-    names = tables["NODES"] + tables["ACTORS"]
-    assert set(names) == {"executor", "camera", "reward", "expert", "policy"}
+    imports = {(n.module, a.name) for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) for a in n.names}
+    assert {("pickcell.cell_nodes", "CELL_NODES"), ("pickcell.cell_nodes", "ACTORS")} <= imports
+    names = CELL_NODES + ACTORS
     installed = ROOT / "install/pickcell/share/pickcell"
     assert (installed / "launch/cell.launch.py").is_file()
     for name in names:
@@ -55,7 +57,7 @@ def test_compose_file_is_valid_and_has_one_service_per_node():
     proc = subprocess.run(["docker-compose", "-f", str(ROOT / "docker/compose.yaml"), "config"], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     services = yaml.safe_load(proc.stdout)["services"]
-    assert set(services) == {"executor", "camera", "reward", "expert", "policy"}
+    assert set(services) == set(CELL_NODES + ACTORS)
     for name, service in services.items():
         assert service["command"][:4] == ["ros2", "run", "pickcell", name]
         assert service["ipc"] == "host"

@@ -16,8 +16,7 @@ from launch.conditions import IfCondition
 from launch.substitutions import EqualsSubstitution, LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
 
-NODES = ("executor", "camera", "reward")
-ACTORS = ("expert", "policy")  # one of them runs, chosen by actor:=
+from pickcell.cell_nodes import ACTORS, CELL_NODES  # one of the actors runs, chosen by actor:=
 
 
 def _node(name: str, params_dir: LaunchConfiguration, namespace: LaunchConfiguration, **kwargs) -> Node:
@@ -30,7 +29,7 @@ def generate_launch_description() -> LaunchDescription:
     default_params = os.path.join(get_package_share_directory("pickcell"), "params")
     namespace, params_dir, actor = LaunchConfiguration("namespace"), LaunchConfiguration("params_dir"), LaunchConfiguration("actor")
     failure = {"failure": LaunchConfiguration("failure")}
-    nodes = [_node(name, params_dir, namespace, **({"overrides": [failure]} if name == "executor" else {})) for name in NODES]
+    nodes = [_node(name, params_dir, namespace, **({"overrides": [failure]} if name == "executor" else {})) for name in CELL_NODES]
     nodes.append(_node("expert", params_dir, namespace, condition=IfCondition(EqualsSubstitution(actor, "expert"))))
     nodes.append(
         _node(

@@ -22,6 +22,7 @@ from pathlib import Path
 import rclpy
 from rclpy.node import Node
 
+from pickcell.cell_nodes import ACTORS, CELL_NODES, RECORDER
 from pickcell.conversions import OUTCOME_NAMES
 from pickcell.qos import LATCHED, RESULTS
 from pickcell.recorder_node import RECORDED_TOPICS
@@ -132,18 +133,21 @@ class Graph:
     record_topics: list[str] | None = None
     processes: list[NodeProcess] = field(default_factory=list)
 
+    def __post_init__(self) -> None:
+        if self.actor not in ACTORS:
+            raise ValueError(f"a cell's actor is one of {ACTORS}, not {self.actor!r}")
+
     def start(self) -> None:
         """Start every node of every cell."""
         self.log_dir.mkdir(parents=True, exist_ok=True)
         for cell in range(self.cells):
-            self.spawn(cell, "executor", [])
-            self.spawn(cell, "camera", [])
-            self.spawn(cell, "reward", [])
+            for name in CELL_NODES:
+                self.spawn(cell, name, [])
             if self.record_dir is not None:
                 extra = ["-p", f"output_dir:={self.record_dir / f'cell_{cell}'}"]
                 if self.record_topics:
                     extra += ["-p", "topics:=[" + ",".join(self.record_topics) + "]"]
-                self.spawn(cell, "recorder", extra)
+                self.spawn(cell, RECORDER, extra)
             self.spawn(cell, self.actor, [])
 
     def spawn(self, cell: int | None, name: str, args: list[str], console: bool = False) -> NodeProcess:
