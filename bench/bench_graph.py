@@ -18,7 +18,7 @@ import statistics
 import tempfile
 from pathlib import Path
 
-from pickcell import bringup
+from pickcell import bringup, processes
 from pickcell_core.episode import run_episode
 from pickcell_core.sim import constants as C
 from pickcell_core.sim.cell import PickingCell
@@ -40,7 +40,7 @@ def main() -> None:
         local.append(run_episode(cell, "expert", episode["seed"], args.mode))
 
     with tempfile.TemporaryDirectory() as logs:
-        graph = bringup.Graph(cells=1, actor="expert", domain_id=150 + os.getpid() % 50, log_dir=Path(logs))
+        graph = processes.Graph(cells=1, actor="expert", domain_id=150 + os.getpid() % 50, log_dir=Path(logs))
         bringup.run(graph, args.episodes, 0, args.mode, C.DEFAULT_OBS_SIZE_PX, after_graph_episode)
     cell.close()
 

@@ -11,7 +11,7 @@ import pytest
 import rclpy
 from rclpy.node import Node
 
-from pickcell import bringup
+from pickcell import processes
 
 BIN = Path(sys.executable).parent
 
@@ -25,7 +25,7 @@ def free_domain_id() -> int:
 def graph(tmp_path_factory):
     """One cell (executor, camera, reward, recorder, expert) in /cell_0 and a probe node."""
     domain = free_domain_id()
-    g = bringup.Graph(
+    g = processes.Graph(
         cells=1, actor="expert", domain_id=domain, log_dir=tmp_path_factory.mktemp("logs"), record_dir=tmp_path_factory.mktemp("bags")
     )
     rclpy.init(args=None, domain_id=domain)

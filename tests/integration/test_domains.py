@@ -1,5 +1,4 @@
-"""The ROS domain a command's graph runs on: a free one (checked) unless given, and a warning
-when the given one already has nodes on it."""
+"""The ROS domain a command's graph runs on: a free one (checked) unless given."""
 
 from __future__ import annotations
 
@@ -9,28 +8,27 @@ import pytest
 import rclpy
 from rclpy.node import Node
 
-from pickcell import bringup
+from pickcell import processes
 
 pytestmark = pytest.mark.slow
 
 
-def test_the_default_domain_skips_one_with_nodes_on_it_and_a_given_busy_one_is_warned_about(monkeypatch):
+def test_the_default_domain_skips_one_with_nodes_on_it(monkeypatch):
     busy = 1 + (os.getpid() + 50) % 100  # a default candidate (1-100); the suite's graphs use 101-232
     monkeypatch.delenv("ROS_DOMAIN_ID", raising=False)
-    assert bringup.nodes_seen(busy) == []
+    assert processes.nodes_seen(busy) == []
     context = rclpy.Context()
     rclpy.init(args=None, context=context, domain_id=busy)
     other = Node("other_graph", namespace="/cell_0", context=context)
     try:
-        assert bringup.nodes_seen(busy) == ["/cell_0/other_graph"]
-        domain, how = bringup.choose_domain(busy)
-        assert domain == busy and "warning: other nodes are on it (/cell_0/other_graph)" in how
-        monkeypatch.setattr(bringup.os, "getpid", lambda: busy - 1)  # makes `busy` the first candidate
-        domain, how = bringup.choose_domain(None)
+        assert processes.nodes_seen(busy) == ["/cell_0/other_graph"]
+        assert processes.choose_domain(busy) == (busy, "as given")
+        monkeypatch.setattr(processes.os, "getpid", lambda: busy - 1)  # makes `busy` the first candidate
+        domain, how = processes.choose_domain(None)
         monkeypatch.undo()
         assert domain != busy and how.startswith("free: no other node"), (busy, domain, how)
         monkeypatch.setenv("ROS_DOMAIN_ID", str(busy))
-        assert bringup.choose_domain(None)[0] == busy  # the environment's, as given
+        assert processes.choose_domain(None)[0] == busy  # the environment's, as given
     finally:
         other.destroy_node()
         context.try_shutdown()

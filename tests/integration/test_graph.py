@@ -24,7 +24,7 @@ from rosbags.rosbag2 import Reader
 from sensor_msgs.msg import Image
 from std_msgs.msg import Header
 
-from pickcell import bringup
+from pickcell import processes
 from pickcell.conversions import image_msg
 from pickcell.qos import LATCHED
 from pickcell.recorder_node import RECORDED_TOPICS
@@ -324,7 +324,7 @@ def test_a_launch_file_node_name_leaves_one_node_of_each_name(graph):
     procs = [  # the executor waits for its camera's camera_info
         subprocess.Popen(
             [str(BIN / name), "--ros-args", "-r", "__ns:=/launched", "-r", f"__node:={name}"],
-            env=bringup.isolated_env(g.domain_id),
+            env=processes.isolated_env(g.domain_id),
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
         )
@@ -341,7 +341,7 @@ def test_a_launch_file_node_name_leaves_one_node_of_each_name(graph):
 
 
 def test_unknown_or_out_of_range_parameter_stops_the_node_with_its_name(tmp_path):
-    env = bringup.isolated_env(free_domain_id())
+    env = processes.isolated_env(free_domain_id())
     proc = subprocess.run([str(BIN / "reward"), "--ros-args", "-p", "lambda_one:=2.0"], env=env, capture_output=True, text=True, timeout=60)
     assert proc.returncode != 0 and "lambda_one" in proc.stderr
     proc = subprocess.run([str(BIN / "camera"), "--ros-args", "-p", "obs_size:=4"], env=env, capture_output=True, text=True, timeout=60)
@@ -414,7 +414,7 @@ def test_record_expert_writes_one_complete_bag_per_episode(tmp_path):
         capture_output=True,
         text=True,
         timeout=600,
-        env=bringup.isolated_env(free_domain_id() + 2),
+        env=processes.isolated_env(free_domain_id() + 2),
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "recorded 2 episodes" in proc.stdout and "pick/s" in proc.stderr  # the progress bar
@@ -458,7 +458,7 @@ def test_a_record_all_bag_has_the_viewer_topics_and_a_tf_tree_that_matches_pybul
         capture_output=True,
         text=True,
         timeout=600,
-        env=bringup.isolated_env(free_domain_id() + 6),
+        env=processes.isolated_env(free_domain_id() + 6),
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
     (bag,) = (tmp_path / "bags" / "cell_0").iterdir()

@@ -18,7 +18,7 @@ from rosbags.rosbag2 import Reader
 from sensor_msgs.msg import Image
 from std_msgs.msg import String
 
-from pickcell import bringup
+from pickcell import processes
 from pickcell.qos import LATCHED
 from pickcell_core.data.bags import BagWriter, pickcell_typestore
 from pickcell_core.data.demos import COLOR_TOPIC, demonstrations, episode_bags, expert_observations, expert_pairs
@@ -42,7 +42,7 @@ def _run(args: list[str], domain_offset: int) -> subprocess.CompletedProcess:
         capture_output=True,
         text=True,
         timeout=900,
-        env=bringup.isolated_env(free_domain_id() + domain_offset),
+        env=processes.isolated_env(free_domain_id() + domain_offset),
     )
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
     return proc
@@ -110,7 +110,7 @@ def test_policy_node_publishes_its_q_map_and_takes_new_weights_without_a_restart
     _copy_checkpoint(bc_checkpoint[0], tmp_path / "weights")
     outside = _copy_checkpoint(bc_checkpoint[0], tmp_path / "elsewhere")
     bad = _bad_weights(tmp_path / "weights", outside)
-    g = bringup.Graph(cells=1, actor="policy", node_args={"policy": ["-p", f"checkpoint:={start}"]}, domain_id=domain, log_dir=tmp_path)
+    g = processes.Graph(cells=1, actor="policy", node_args={"policy": ["-p", f"checkpoint:={start}"]}, domain_id=domain, log_dir=tmp_path)
     rclpy.init(args=None, domain_id=domain)
     probe = Node("probe")
     try:
@@ -152,7 +152,7 @@ def test_policy_node_refuses_to_start_without_a_usable_checkpoint(tmp_path):
             capture_output=True,
             text=True,
             timeout=60,
-            env=bringup.isolated_env(free_domain_id() + 6),
+            env=processes.isolated_env(free_domain_id() + 6),
         )
         assert proc.returncode == 2 and message in proc.stderr, proc.stderr
 

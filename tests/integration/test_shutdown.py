@@ -11,7 +11,7 @@ import pytest
 import rclpy
 from rclpy.node import Node
 
-from pickcell import bringup
+from pickcell import processes
 from pickcell.qos import RESULTS
 from pickcell_core.data.bags import is_complete, pickcell_typestore, read_messages
 from pickcell_interfaces.msg import PickResult
@@ -28,7 +28,7 @@ def test_recorder_closes_its_bag_within_2s_of_a_signal_marked_incomplete(tmp_pat
     """SIGTERM/SIGINT: the bag is closed, readable, and marked incomplete (its episode
     did not end); SIGKILL: no metadata.yaml, and `pickcell bag repair` recovers it."""
     domain = free_domain_id() + 3 + int(sig) % 10
-    graph = bringup.Graph(cells=1, actor="expert", domain_id=domain, log_dir=tmp_path / "logs", record_dir=tmp_path / "bags")
+    graph = processes.Graph(cells=1, actor="expert", domain_id=domain, log_dir=tmp_path / "logs", record_dir=tmp_path / "bags")
     rclpy.init(args=None, domain_id=domain)
     probe = Node("probe")
     results = []

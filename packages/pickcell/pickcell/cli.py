@@ -91,7 +91,7 @@ def up(
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object per episode and cell.")] = False,
 ) -> None:
     """Start every node of the cell(s) as its own process, run episodes, stop cleanly."""
-    from pickcell import bringup
+    from pickcell import bringup, processes
     from pickcell.cli_support import graph_errors
 
     if (policy is Actor.learned) != (checkpoint is not None):
@@ -100,7 +100,7 @@ def up(
     node_args = {"executor": ["-p", f"failure:={failure.value}"]}
     if checkpoint is not None:
         node_args["policy"] = ["-p", f"checkpoint:={checkpoint.resolve()}"]
-    graph = bringup.Graph(actor=policy.node, node_args=node_args, record_dir=record, **_graph_args(cells, domain_id, log_dir))
+    graph = processes.Graph(actor=policy.node, node_args=node_args, record_dir=record, **_graph_args(cells, domain_id, log_dir))
 
     def report(s: dict) -> None:
         if as_json:
@@ -129,13 +129,13 @@ def record_expert(
     """Record expert episodes (observations, pick points, results) as bags, with a progress bar."""
     from tqdm import tqdm
 
-    from pickcell import bringup
+    from pickcell import bringup, processes
     from pickcell.cli_support import graph_errors
 
     size = ["-p", f"obs_size:={obs_size}"]
     from pickcell.recorder_node import RECORDED_TOPICS, VIEWER_TOPICS
 
-    graph = bringup.Graph(
+    graph = processes.Graph(
         actor="expert",
         record_dir=out,
         record_topics=[*RECORDED_TOPICS, *VIEWER_TOPICS] if record_all else None,

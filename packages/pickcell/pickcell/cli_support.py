@@ -19,10 +19,10 @@ DomainId = Annotated[
 
 def graph_domain(requested: int | None) -> int:
     """The domain a command's graph runs on, printed (stderr) with how it was chosen."""
-    from pickcell import bringup
+    from pickcell import processes
 
     with graph_errors():
-        domain, how = bringup.choose_domain(requested)
+        domain, how = processes.choose_domain(requested)
     typer.echo(f"ROS domain {domain} ({how})", err=True)
     return domain
 
@@ -30,11 +30,11 @@ def graph_domain(requested: int | None) -> int:
 @contextmanager
 def graph_errors(interrupted: str = "interrupted: the graph was shut down") -> Iterator[None]:
     """A dead node or a graph that did not come up: exit 1 with the reason; Ctrl-C: exit 130."""
-    from pickcell import bringup
+    from pickcell import processes
 
     try:
         yield
-    except bringup.GraphError as err:
+    except processes.GraphError as err:
         typer.echo(f"error: {err}", err=True)
         raise typer.Exit(1) from err
     except KeyboardInterrupt:

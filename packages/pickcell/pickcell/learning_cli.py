@@ -45,7 +45,7 @@ def _through_graph(
     algorithm: str, params: dict, out: Path, cells: int, obs_size: int, log_dir: Path, domain_id: int | None, failure: str = "discard"
 ) -> None:
     """Run the trainer node with ``params`` over ``cells`` cells; exit with its code."""
-    from pickcell import bringup
+    from pickcell import bringup, processes
     from pickcell.cli_support import graph_domain, graph_errors
     from pickcell_core.learning import checkpoint
 
@@ -53,7 +53,7 @@ def _through_graph(
         return ("true" if v else "false") if isinstance(v, bool) else str(v)
 
     args = [a for k, v in params.items() for a in ("-p", f"{k}:={value(v)}")]
-    graph = bringup.Graph(cells=cells, actor="policy", domain_id=graph_domain(domain_id), log_dir=log_dir)
+    graph = processes.Graph(cells=cells, actor="policy", domain_id=graph_domain(domain_id), log_dir=log_dir)
     # A training cell sends its arm's state at each waypoint only: no one views it, and 30 Hz of
     # joint_states and tf makes an episode's physics ≈ 30 % slower (4.5 -> 5.9 s, measured).
     executor = ["-p", f"failure:={failure}", "-p", "state_rate_hz:=0.0"]

@@ -1,0 +1,177 @@
+"""The processes of a node graph: one per node, in namespace /cell_i, with its parameter file
+from params/, on a ROS domain of its own with localhost-only discovery; started, watched
+(a dead node is a GraphError naming it, with its last log lines) and stopped.
+
+The venv's stand-in for what `ros2 launch pickcell cell.launch.py` does on a ROS install
+(ros2 launch does not install from the Python package index).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import rclpy
+
+from pickcell.cell_nodes import ACTORS, CELL_NODES, RECORDER
+
+STOP_GRACE_S = 5.0
+# Discovery on localhost answers within this: a participant announces itself every 3 s, and
+# one that joins a domain where others came and went can wait for that (measured: 3.0 s).
+DOMAIN_LISTEN_S = 3.5
+
+
+class GraphError(RuntimeError):
+    """A node of the graph died or the graph did not come up."""
+
+
+def params_dir() -> Path:
+    """The parameter files: params/ of the source tree, or share/pickcell/params installed."""
+    source = Path(__file__).resolve().parents[3] / "params"
+    if source.is_dir():
+        return source
+    from ament_index_python.packages import get_package_share_directory
+
+    return Path(get_package_share_directory("pickcell")) / "params"
+
+
+def isolated_env(domain_id: int) -> dict[str, str]:
+    """Environment of a graph that sees no other graph and no network."""
+    return {**os.environ, "ROS_DOMAIN_ID": str(domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+
+
+def init_ros(domain_id: int) -> None:
+    """rclpy for this process (the command's own driver node), localhost-only as its graph."""
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    rclpy.init(args=None, domain_id=domain_id)
+
+
+def nodes_seen(domain_id: int, listen_s: float = DOMAIN_LISTEN_S) -> list[str]:
+    """The ROS nodes (other than a probe of ours) that answer discovery on ``domain_id``
+    on this host within ``listen_s``."""
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    context = rclpy.Context()
+    rclpy.init(args=None, context=context, domain_id=domain_id)
+    try:
+        probe = rclpy.create_node("pickcell_domain_probe", context=context, enable_rosout=False, start_parameter_services=False)
+        deadline = time.monotonic() + listen_s
+        others: list[str] = []
+        while not others and time.monotonic() < deadline:
+            time.sleep(0.1)
+            others = [f"{ns.rstrip('/')}/{name}" for name, ns in probe.get_node_names_and_namespaces() if name != probe.get_name()]
+        probe.destroy_node()
+        return others
+    finally:
+        context.try_shutdown()
+
+
+def choose_domain(requested: int | None) -> tuple[int, str]:
+    """The ROS domain for a new graph and how it was chosen: ``requested`` (or the
+    environment's ROS_DOMAIN_ID) as given; otherwise the first of 1 + pid % 100, 2 + ...
+    (the ids 1-100: their ports stay below Linux's ephemeral range) on which no other node
+    is seen. GraphError if every one is taken."""
+    if requested is None and os.environ.get("ROS_DOMAIN_ID", "").isdigit():
+        requested = int(os.environ["ROS_DOMAIN_ID"])
+    if requested is not None:
+        return requested, "as given"
+    start = os.getpid() % 100
+    for k in range(100):
+        domain = 1 + (start + k) % 100
+        if not nodes_seen(domain):
+            return domain, f"free: no other node seen on it in {DOMAIN_LISTEN_S:.1f} s"
+    raise GraphError("no free ROS domain among 1-100: every one has nodes on this host; pass --domain-id")
+
+
+@dataclass
+class NodeProcess:
+    """One node running as its own process."""
+
+    cell: int | None  # None: a node of the whole graph (trainer, discriminator)
+    name: str
+    popen: subprocess.Popen
+    log_path: Path
+
+    def describe(self) -> str:
+        """'node of /cell_i'."""
+        return self.name if self.cell is None else f"{self.name} of /cell_{self.cell}"
+
+    def log_tail(self, lines: int = 8) -> str:
+        """The last lines the node wrote."""
+        text = self.log_path.read_text(errors="replace") if self.log_path.exists() else ""
+        return "\n".join(text.splitlines()[-lines:])
+
+
+@dataclass
+class Graph:
+    """The processes of N cells."""
+
+    cells: int
+    actor: str  # the actor node's executable: expert or policy
+    domain_id: int
+    log_dir: Path
+    node_args: dict[str, list[str]] = field(default_factory=dict)  # extra arguments by node, e.g. policy: -p checkpoint:=...
+    record_dir: Path | None = None
+    record_topics: list[str] | None = None
+    processes: list[NodeProcess] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        if self.actor not in ACTORS:
+            raise ValueError(f"a cell's actor is one of {ACTORS}, not {self.actor!r}")
+
+    def start(self) -> None:
+        """Start every node of every cell."""
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        for cell in range(self.cells):
+            for name in CELL_NODES:
+                self.spawn(cell, name, [])
+            if self.record_dir is not None:
+                extra = ["-p", f"output_dir:={self.record_dir / f'cell_{cell}'}"]
+                if self.record_topics:
+                    extra += ["-p", "topics:=[" + ",".join(self.record_topics) + "]"]
+                self.spawn(cell, RECORDER, extra)
+            self.spawn(cell, self.actor, [])
+
+    def spawn(self, cell: int | None, name: str, args: list[str], console: bool = False) -> NodeProcess:
+        """Start one node process in /cell_<cell> (None: the root namespace) with its
+        parameter file; its output goes to a log file, its stderr to ours if ``console``."""
+        exe = Path(sys.executable).with_name(name)
+        params = params_dir() / f"{name}.yaml"
+        namespace = "/" if cell is None else f"/cell_{cell}"
+        cmd = [str(exe), "--ros-args", "-r", f"__ns:={namespace}", "--params-file", str(params), *args, *self.node_args.get(name, [])]
+        log_path = self.log_dir / (f"{name}.log" if cell is None else f"cell_{cell}_{name}.log")
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        log = log_path.open("w")
+        stderr = None if console else subprocess.STDOUT
+        popen = subprocess.Popen(cmd, env=isolated_env(self.domain_id), stdout=log, stderr=stderr, start_new_session=True)
+        proc = NodeProcess(cell, name, popen, log_path)
+        self.processes.append(proc)
+        return proc
+
+    def check(self, but: NodeProcess | None = None) -> None:
+        """GraphError naming the first node (other than ``but``) that has exited."""
+        for proc in self.processes:
+            code = None if proc is but else proc.popen.poll()
+            if code is not None:
+                raise GraphError(f"node {proc.describe()} exited with code {code}:\n{proc.log_tail()}")
+
+    def find(self, cell: int, name: str) -> NodeProcess:
+        """The process of a node."""
+        return next(p for p in self.processes if p.cell == cell and p.name == name)
+
+    def stop(self) -> None:
+        """SIGINT every node, then SIGTERM, then SIGKILL what is left."""
+        for sig, grace in ((signal.SIGINT, STOP_GRACE_S), (signal.SIGTERM, STOP_GRACE_S), (signal.SIGKILL, 1.0)):
+            alive = [p for p in self.processes if p.popen.poll() is None]
+            for p in alive:
+                p.popen.send_signal(sig)
+            deadline = time.monotonic() + grace
+            for p in alive:
+                try:
+                    p.popen.wait(timeout=max(0.0, deadline - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    pass
