@@ -30,8 +30,10 @@ def test_an_episode_closed_before_its_end_is_marked_incomplete(tmp_path):
     assert cut.name == "episode_0002_seed_2_incomplete" and not is_complete(cut)
     with Reader(cut) as reader:
         assert reader.message_count == 3  # still readable
+    again = _bag(tmp_path / "episode_0002_seed_2", 1, False)  # the episode tried again (a restarted executor), cut again
+    assert again.name == "episode_0002_seed_2_incomplete_2" and not is_complete(again)
     with pytest.raises(FileExistsError):
-        BagWriter(tmp_path / "episode_0002_seed_2", STORE)
+        BagWriter(whole, STORE)
 
 
 def test_repair_rebuilds_a_killed_writers_bag_from_its_whole_messages(tmp_path):

@@ -3,9 +3,12 @@ recovers after a SIGKILL), `pickcell up` on Ctrl-C."""
 
 from __future__ import annotations
 
+import json
+import os
 import signal
 import subprocess
 import time
+from pathlib import Path
 
 import pytest
 import rclpy
@@ -14,6 +17,8 @@ from rclpy.node import Node
 from pickcell import processes
 from pickcell.qos import RESULTS
 from pickcell_core.data.bags import is_complete, pickcell_typestore, read_messages
+from pickcell_core.episode import run_episode
+from pickcell_core.sim.cell import PickingCell
 from pickcell_interfaces.msg import PickResult
 from pickcell_interfaces.srv import ResetScene
 
@@ -83,3 +88,60 @@ def test_ctrl_c_stops_pickcell_up_and_every_node(tmp_path):
     assert logs == ["cell_0_camera.log", "cell_0_executor.log", "cell_0_expert.log", "cell_0_reward.log"]
     alive = subprocess.run(["pgrep", "-f", f"{ROOT}/params/"], capture_output=True, text=True).stdout.split()
     assert not alive, alive
+
+
+def _node_pid(domain: int, name: str) -> int | None:
+    """The pid of the node process ``name`` running on ROS domain ``domain``, if any."""
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            cmd, env = (entry / "cmdline").read_bytes().split(b"\0"), (entry / "environ").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if len(cmd) > 1 and cmd[1].endswith(f"/bin/{name}".encode()) and f"ROS_DOMAIN_ID={domain}".encode() in env:
+            return int(entry.name)
+    return None
+
+
+def test_pickcell_up_restarts_a_killed_node_and_every_episode_scores_as_undisturbed(tmp_path):
+    """SIGKILL of the executor (episode 1), the expert (episode 2) and the camera (episode 3),
+    mid-episode: each is started again, an episode whose world died starts over with its
+    seed, and the three summaries and recorded bags are those of undisturbed episodes."""
+    domain = free_domain_id() + 25
+    cmd = [str(BIN / "pickcell"), "up", "--episodes", "3", "--json", "--record", str(tmp_path / "bags")]
+    proc = subprocess.Popen(
+        [*cmd, "--log-dir", str(tmp_path / "logs"), "--domain-id", str(domain)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    bags = tmp_path / "bags" / "cell_0"
+    try:
+        deadline = time.monotonic() + 300
+        while not list(bags.glob("episode_0001_seed_0*")):  # episode 1 runs
+            assert proc.poll() is None and time.monotonic() < deadline
+            time.sleep(0.2)
+        summaries = []
+        for victim in ("executor", "expert", "camera"):
+            time.sleep(4.0)  # mid-episode
+            pid = _node_pid(domain, victim)
+            assert pid is not None, victim
+            os.kill(pid, signal.SIGKILL)
+            summaries.append(json.loads(proc.stdout.readline()))
+        _, err = proc.communicate(timeout=600)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err[-3000:]
+    for victim in ("executor", "expert", "camera"):
+        assert f"restarted {victim} of /cell_0" in err
+    cell = PickingCell()
+    for seed, s in enumerate(summaries):
+        local = run_episode(cell, "expert", seed, "side")
+        assert s["seed"] == seed and [a["pixel"] for a in s["per_attempt"]] == [a["pixel"] for a in local["per_attempt"]]
+        assert s["picked"] == local["picked"]
+        whole = [b for b in bags.iterdir() if b.name.endswith(f"_seed_{seed}") and is_complete(b)]
+        assert len(whole) == 1, sorted(b.name for b in bags.iterdir())
+        store = pickcell_typestore([ROOT / "msgs_schema" / "pickcell_interfaces" / "msg"])
+        picks = [m for t, _, m in read_messages(whole[0], store) if t == "/cell_0/pick_result"]
+        assert [[p.row, p.col] for p in picks] == [a["pixel"] for a in local["per_attempt"]]
+    cell.close()
+    assert any(not is_complete(b) for b in bags.iterdir())  # the episode the executor's death cut

@@ -21,7 +21,17 @@ from pickcell.cell_nodes import ACTORS, CELL_NODES  # one of the actors runs, ch
 
 def _node(name: str, params_dir: LaunchConfiguration, namespace: LaunchConfiguration, **kwargs) -> Node:
     parameters = [PathJoinSubstitution([params_dir, f"{name}.yaml"]), *kwargs.pop("overrides", [])]
-    return Node(package="pickcell", executable=name, name=name, namespace=namespace, parameters=parameters, output="screen", **kwargs)
+    return Node(
+        package="pickcell",
+        executable=name,
+        name=name,
+        namespace=namespace,
+        parameters=parameters,
+        output="screen",
+        respawn=True,  # a node that dies is started again (as `pickcell up --restarts` does)
+        respawn_delay=1.0,
+        **kwargs,
+    )
 
 
 def generate_launch_description() -> LaunchDescription:

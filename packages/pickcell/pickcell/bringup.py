@@ -24,6 +24,7 @@ from pickcell_interfaces.msg import EpisodeEvent, PickResult
 from pickcell_interfaces.srv import ResetScene
 
 READY_TIMEOUT_S = 60.0
+RESET_RETRY_S = 10.0  # after an executor's restart, a reset not answered by then is sent again
 EPISODE_WATCHDOG_S = 900.0  # a hung graph, not physics: physics is bounded by step counts
 
 
@@ -71,6 +72,13 @@ class Driver(Node):
         self.episode_ids[cell] = episode_id
         self.episodes[cell].results = self.results.setdefault((cell, episode_id), [])
 
+    def forget(self, cell: int) -> None:
+        """A restarted executor counts its episodes from 1 again: what was seen of this
+        cell's episodes is dropped."""
+        for table in (self.results, self.ended_s, self.attempts):
+            for key in [k for k in table if k[0] == cell]:
+                del table[key]
+
     def complete(self, cell: int) -> bool:
         """The episode has ended and all its results are in (its end event says how many:
         results travel on another topic and can come after the event)."""
@@ -81,13 +89,18 @@ class Driver(Node):
         return len(ep.results) >= self.attempts[key]
 
 
+class WaitTimeoutError(GraphError):
+    """What the driver waited for did not happen in time."""
+
+
 def wait_until(driver: Driver, graph: Graph, condition: Callable[[], bool], timeout_s: float, what: str) -> None:
-    """Spin until ``condition()`` holds; GraphError if a node dies or it takes too long."""
+    """Spin until ``condition()`` holds; GraphError if a node dies (with no restart left),
+    WaitTimeoutError if it takes too long."""
     deadline = time.monotonic() + timeout_s
     while not condition():
         graph.check()
         if time.monotonic() > deadline:
-            raise GraphError(f"timed out after {timeout_s:.0f} s waiting for {what}")
+            raise WaitTimeoutError(f"timed out after {timeout_s:.0f} s waiting for {what}")
         rclpy.spin_once(driver, timeout_sec=0.05)
 
 
@@ -108,6 +121,30 @@ def episode_summary(ep: CellEpisode, cell: int, obs_size: int) -> dict:
     info = {"cell": cell, "seed": ep.seed, "mode": ep.mode, "obs_size": obs_size, "render_path": "fast"}
     parcels_left = ep.results[-1].parcels_left if ep.results else 42
     return summary(info, records, parcels_left, ep.wall_s, sum(r.sim_steps for r in ep.results))
+
+
+def start_episode(driver: Driver, graph: Graph, cell: int, seed: int, mode: str, restarted: bool = False) -> None:
+    """Reset ``cell`` to a new episode of ``seed`` and wait for its answer. After its
+    executor was ``restarted``, a request with no answer after RESET_RETRY_S is sent again
+    (the new service can look ready before it is matched: the dead one's lingers in
+    discovery), and the last answer counts."""
+    client = driver.reset_clients[cell]
+    wait_until(driver, graph, client.service_is_ready, READY_TIMEOUT_S, f"/cell_{cell}/reset_scene")
+    driver.episodes[cell] = CellEpisode(seed, mode, time.perf_counter())
+    deadline = time.monotonic() + READY_TIMEOUT_S
+    while True:
+        future = client.call_async(ResetScene.Request(seed=seed, mode=mode))
+        try:
+            wait_until(driver, graph, future.done, RESET_RETRY_S if restarted else READY_TIMEOUT_S, f"/cell_{cell}/reset_scene to answer")
+            break
+        except WaitTimeoutError:
+            client.remove_pending_request(future)
+            if not restarted or time.monotonic() > deadline:
+                raise
+    answer = future.result()
+    if not answer.success:
+        raise GraphError(f"/cell_{cell} refused the reset: {answer.message}")
+    driver.assign(cell, answer.episode)
 
 
 def run(
@@ -140,20 +177,17 @@ def run(
                     f"{sorted(listeners)} to subscribe to {name}",
                 )
         for episode in range(episodes):
-            futures = {}
-            for c, client in enumerate(driver.reset_clients):
-                ep_seed = seed + episode * graph.cells + c
-                driver.episodes[c] = CellEpisode(ep_seed, mode, time.perf_counter())
-                futures[c] = client.call_async(ResetScene.Request(seed=ep_seed, mode=mode))
-            for c, future in futures.items():
-                wait_until(driver, graph, future.done, READY_TIMEOUT_S, f"/cell_{c}/reset_scene to answer")
-                answer = future.result()
-                if not answer.success:
-                    raise GraphError(f"/cell_{c} refused the reset: {answer.message}")
-                driver.assign(c, answer.episode)
-            seen = dict.fromkeys(futures, 0)
+            seeds = {c: seed + episode * graph.cells + c for c in range(graph.cells)}
+            for c in seeds:
+                start_episode(driver, graph, c, seeds[c], mode)
+            seen = dict.fromkeys(seeds, 0)
 
-            def all_done(cells=tuple(futures), seen=seen) -> bool:
+            def all_done(cells=tuple(seeds), seen=seen, seeds=seeds) -> bool:
+                for proc in graph.take_restarted():  # a new executor has a new world: the episode starts again
+                    if proc.name == "executor":
+                        driver.forget(proc.cell)
+                        start_episode(driver, graph, proc.cell, seeds[proc.cell], mode, restarted=True)
+                        seen[proc.cell] = 0
                 for c in cells:
                     new = driver.episodes[c].results[seen[c] :]
                     for r in new:
@@ -163,7 +197,7 @@ def run(
                 return all(driver.complete(c) for c in cells)
 
             wait_until(driver, graph, all_done, EPISODE_WATCHDOG_S, f"episode {episode} to end")
-            for c in futures:
+            for c in seeds:
                 on_summary(episode_summary(driver.episodes[c], c, obs_size))
                 if graph.record_dir is not None:  # the recorder finishes the bag after close_delay_s
                     bag = graph.record_dir / f"cell_{c}" / f"episode_{driver.episode_ids[c]:04d}_seed_{driver.episodes[c].seed}"

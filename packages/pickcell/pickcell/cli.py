@@ -12,6 +12,13 @@ from pickcell.choices import Actor, Failure, Mode, Policy, RenderPath
 from pickcell.cli_support import DomainId
 from pickcell.learning_cli import evaluate, train_app
 
+Restarts = Annotated[
+    int,
+    typer.Option(
+        min=0,
+        help="A cell node that dies is started again this many times (after 1, 2, 4 ... s; its episode starts over); 0: it ends the run.",
+    ),
+]
 FAILURE_HELP = "What a failed attempt does: discard (takes the last-generated parcel away, as the paper's code) or keep."
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="pickcell: learning sequential picking from pixels.")
 app.add_typer(train_app, name="train")
@@ -70,10 +77,10 @@ def episode(
         typer.echo(f"wrote {path}")
 
 
-def _graph_args(cells: int, domain_id: int | None, log_dir: Path) -> dict:
+def _graph_args(cells: int, domain_id: int | None, log_dir: Path, restarts: int) -> dict:
     from pickcell.cli_support import graph_domain
 
-    return {"cells": cells, "domain_id": graph_domain(domain_id), "log_dir": log_dir}
+    return {"cells": cells, "domain_id": graph_domain(domain_id), "log_dir": log_dir, "restarts": restarts}
 
 
 @app.command()
@@ -87,6 +94,7 @@ def up(
     failure: Annotated[Failure, typer.Option(help=FAILURE_HELP)] = Failure.discard,
     record: Annotated[Path | None, typer.Option(help="Record each cell's episodes as rosbag2 (MCAP) folders here.")] = None,
     domain_id: DomainId = None,
+    restarts: Restarts = 3,
     log_dir: Annotated[Path, typer.Option(help="Where each node's output goes.")] = Path("runs/up"),
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object per episode and cell.")] = False,
 ) -> None:
@@ -100,7 +108,7 @@ def up(
     node_args = {"executor": ["-p", f"failure:={failure.value}"]}
     if checkpoint is not None:
         node_args["policy"] = ["-p", f"checkpoint:={checkpoint.resolve()}"]
-    graph = processes.Graph(actor=policy.node, node_args=node_args, record_dir=record, **_graph_args(cells, domain_id, log_dir))
+    graph = processes.Graph(actor=policy.node, node_args=node_args, record_dir=record, **_graph_args(cells, domain_id, log_dir, restarts))
 
     def report(s: dict) -> None:
         if as_json:
@@ -124,6 +132,7 @@ def record_expert(
         bool, typer.Option("--record-all", help="Also record joint_states, tf, tf_static, robot_description (for Foxglove, RViz).")
     ] = False,
     domain_id: DomainId = None,
+    restarts: Restarts = 3,
     log_dir: Annotated[Path, typer.Option(help="Where each node's output goes.")] = Path("runs/record-expert"),
 ) -> None:
     """Record expert episodes (observations, pick points, results) as bags, with a progress bar."""
@@ -140,7 +149,7 @@ def record_expert(
         record_dir=out,
         record_topics=[*RECORDED_TOPICS, *VIEWER_TOPICS] if record_all else None,
         node_args={"camera": size, "executor": ["-p", f"failure:={failure.value}"]},
-        **_graph_args(1, domain_id, log_dir),
+        **_graph_args(1, domain_id, log_dir, restarts),
     )
     picked = []
     with tqdm(total=episodes * 42, unit="pick", desc="recording expert") as bar, graph_errors():

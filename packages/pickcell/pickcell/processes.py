@@ -95,6 +95,9 @@ class NodeProcess:
     name: str
     popen: subprocess.Popen
     log_path: Path
+    args: list[str] = field(default_factory=list)  # what it was started with (beyond namespace and parameter file)
+    console: bool = False
+    restarts: int = 0  # times this node was started again after it died
 
     def describe(self) -> str:
         """'node of /cell_i'."""
@@ -118,6 +121,8 @@ class Graph:
     record_dir: Path | None = None
     record_topics: list[str] | None = None
     processes: list[NodeProcess] = field(default_factory=list)
+    restarts: int = 0  # a cell node that dies is started again up to this many times (0: a death ends the run)
+    restarted: list[NodeProcess] = field(default_factory=list)  # started again since the driver last took them
 
     def __post_init__(self) -> None:
         if self.actor not in ACTORS:
@@ -136,28 +141,44 @@ class Graph:
                 self.spawn(cell, RECORDER, extra)
             self.spawn(cell, self.actor, [])
 
-    def spawn(self, cell: int | None, name: str, args: list[str], console: bool = False) -> NodeProcess:
+    def spawn(self, cell: int | None, name: str, args: list[str], console: bool = False, restarts: int = 0) -> NodeProcess:
         """Start one node process in /cell_<cell> (None: the root namespace) with its
-        parameter file; its output goes to a log file, its stderr to ours if ``console``."""
+        parameter file; its output goes to a log file (appended to after a restart), its
+        stderr to ours if ``console``."""
         exe = Path(sys.executable).with_name(name)
         params = params_dir() / f"{name}.yaml"
         namespace = "/" if cell is None else f"/cell_{cell}"
         cmd = [str(exe), "--ros-args", "-r", f"__ns:={namespace}", "--params-file", str(params), *args, *self.node_args.get(name, [])]
         log_path = self.log_dir / (f"{name}.log" if cell is None else f"cell_{cell}_{name}.log")
         self.log_dir.mkdir(parents=True, exist_ok=True)
-        log = log_path.open("w")
+        log = log_path.open("a" if restarts else "w")
         stderr = None if console else subprocess.STDOUT
         popen = subprocess.Popen(cmd, env=isolated_env(self.domain_id), stdout=log, stderr=stderr, start_new_session=True)
-        proc = NodeProcess(cell, name, popen, log_path)
+        proc = NodeProcess(cell, name, popen, log_path, args, console, restarts)
         self.processes.append(proc)
         return proc
 
     def check(self, but: NodeProcess | None = None) -> None:
-        """GraphError naming the first node (other than ``but``) that has exited."""
-        for proc in self.processes:
+        """Start a dead cell node again (after 2^k s, k = its restarts so far) while it has
+        restarts left, noting it in ``restarted``; otherwise GraphError naming the first
+        node (other than ``but``) that has exited."""
+        for proc in list(self.processes):
             code = None if proc is but else proc.popen.poll()
-            if code is not None:
+            if code is None:
+                continue
+            if proc.cell is None or proc.restarts >= self.restarts:
                 raise GraphError(f"node {proc.describe()} exited with code {code}:\n{proc.log_tail()}")
+            time.sleep(2.0**proc.restarts)
+            self.processes.remove(proc)
+            again = self.spawn(proc.cell, proc.name, proc.args, proc.console, proc.restarts + 1)
+            self.restarted.append(again)
+            note = f"restarted {proc.describe()} (exit code {code}; restart {again.restarts} of {self.restarts})"
+            print(note, file=sys.stderr, flush=True)
+
+    def take_restarted(self) -> list[NodeProcess]:
+        """The nodes started again since the last call."""
+        taken, self.restarted = self.restarted, []
+        return taken
 
     def find(self, cell: int, name: str) -> NodeProcess:
         """The process of a node."""

@@ -6,7 +6,8 @@ ROS 2 Jazzy type store. Bags are written with MCAP storage, asked for explicitly
 the rosbags writer defaults to sqlite3.
 
 An episode bag says whether its episode ended: ``pickcell.episode_complete`` in the
-metadata's ``custom_data``, and a directory name ending in ``_incomplete`` when it did not
+metadata's ``custom_data``, and a directory name ending in ``_incomplete`` (``_incomplete_2``,
+... for later cut tries of the same episode) when it did not
 (its writer was closed before the episode's end: a node of the cell died). A bag whose
 writer was killed has no metadata.yaml; ``repair`` rebuilds it from the MCAP stream
 (what ``ros2 bag reindex`` does for rosbag2), keeping every whole message.
@@ -14,6 +15,7 @@ writer was killed has no metadata.yaml; ``repair`` rebuilds it from the MCAP str
 
 from __future__ import annotations
 
+import itertools
 import shutil
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
@@ -49,7 +51,7 @@ class BagWriter:
     """One rosbag2 directory with MCAP storage; topics are added as they first appear."""
 
     def __init__(self, path: Path, typestore: Typestore) -> None:
-        if path.exists() or path.with_name(path.name + INCOMPLETE_SUFFIX).exists():
+        if path.exists():
             raise FileExistsError(f"bag directory {path} already exists: choose a new output folder")
         self.path = path
         self.typestore = typestore
@@ -73,15 +75,16 @@ class BagWriter:
         whether the episode ended; an incomplete one is renamed <name>_incomplete. Its path."""
         self._writer.set_custom_data(COMPLETE_KEY, "true" if complete else "false")
         self._writer.close()
-        if not complete:
-            self.path = self.path.rename(self.path.with_name(self.path.name + INCOMPLETE_SUFFIX))
+        if not complete:  # <name>_incomplete, or _incomplete_2, ... if an earlier try of the episode was cut too
+            names = (self.path.name + INCOMPLETE_SUFFIX + ("" if k == 1 else f"_{k}") for k in itertools.count(1))
+            self.path = self.path.rename(next(p for p in (self.path.with_name(n) for n in names) if not p.exists()))
         return self.path
 
 
 def is_complete(path: Path) -> bool:
     """Whether a bag directory holds a whole episode (by its name and metadata; a bag
     written before the mark existed counts as whole)."""
-    if Path(path).name.endswith(INCOMPLETE_SUFFIX):
+    if INCOMPLETE_SUFFIX in Path(path).name:
         return False
     try:
         info = yaml.safe_load((Path(path) / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
