@@ -9,7 +9,10 @@ from pathlib import Path
 
 import pytest
 import rclpy
+from rcl_interfaces.msg import Parameter as ParameterMsg
 from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
 
 from pickcell import processes
 
@@ -45,3 +48,25 @@ def spin_until(node: Node, condition, timeout_s: float = 60.0, graph=None) -> No
             graph.check()
         assert time.monotonic() < deadline, "timed out"
         rclpy.spin_once(node, timeout_sec=0.05)
+
+
+def check_parameter_sets(probe: Node, node: str, runtime: set[str]) -> set[str]:
+    """Set every declared parameter of ``node`` (a full name) to the value it has: those in
+    ``runtime`` must be accepted, every other one refused as read-only or fixed at
+    start-up. The names of the parameters tried."""
+    client = AsyncParameterClient(probe, node)
+    spin_until(probe, client.services_are_ready)
+    listed = client.list_parameters()
+    spin_until(probe, listed.done)
+    names = sorted(set(listed.result().result.names) - {"use_sim_time"})
+    got = client.get_parameters(names)
+    spin_until(probe, got.done)
+    values = [Parameter.from_parameter_msg(ParameterMsg(name=n, value=v)) for n, v in zip(names, got.result().values, strict=True)]
+    for param in values:
+        answer = client.set_parameters([param])
+        spin_until(probe, answer.done)
+        result = answer.result().results[0]
+        assert result.successful == (param.name in runtime), (node, param.name, result.reason)
+        if not result.successful:
+            assert "read-only" in result.reason or "fixed at start-up" in result.reason
+    return set(names)

@@ -15,10 +15,7 @@ import pybullet as pb
 import pytest
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Pose
-from rcl_interfaces.msg import Parameter as Parameter_msg
 from rclpy.action import ActionClient, get_action_names_and_types
-from rclpy.parameter import Parameter
-from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from rosbags.rosbag2 import Reader
 from sensor_msgs.msg import Image
@@ -35,7 +32,7 @@ from pickcell_interfaces.action import ExecutePick
 from pickcell_interfaces.msg import EpisodeEvent, ParcelPoses, PickResult
 from pickcell_interfaces.srv import ComputeReward, ResetScene
 
-from .conftest import BIN, free_domain_id, spin_until
+from .conftest import BIN, check_parameter_sets, free_domain_id, spin_until
 
 ROOT = Path(__file__).resolve().parents[2]
 NS = "/cell_0"
@@ -270,21 +267,7 @@ def test_a_parameter_set_at_run_time_takes_effect_or_is_refused(graph):
     _, probe = graph
     runtime = {"reward": {"lambda1", "lambda2"}}
     for name in ("executor", "camera", "reward", "recorder", "expert"):
-        client = AsyncParameterClient(probe, f"{NS}/{name}")
-        spin_until(probe, client.services_are_ready)
-        listed = client.list_parameters()
-        spin_until(probe, listed.done)
-        names = sorted(set(listed.result().result.names) - {"use_sim_time"})
-        got = client.get_parameters(names)
-        spin_until(probe, got.done)
-        values = [Parameter.from_parameter_msg(Parameter_msg(name=n, value=v)) for n, v in zip(names, got.result().values, strict=True)]
-        for param in values:
-            answer = client.set_parameters([param])
-            spin_until(probe, answer.done)
-            result = answer.result().results[0]
-            assert result.successful == (param.name in runtime.get(name, set())), (name, param.name, result.reason)
-            if not result.successful:
-                assert "read-only" in result.reason or "fixed at start-up" in result.reason
+        check_parameter_sets(probe, f"{NS}/{name}", runtime.get(name, set()))
 
 
 def test_reward_requests_that_are_not_a_pick_transition_are_refused_with_a_reason(graph):

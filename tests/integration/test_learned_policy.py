@@ -18,7 +18,7 @@ from rosbags.rosbag2 import Reader
 from sensor_msgs.msg import Image
 from std_msgs.msg import String
 
-from pickcell import processes
+from pickcell import policy_node, processes
 from pickcell.qos import LATCHED
 from pickcell_core.data.bags import BagWriter, pickcell_typestore
 from pickcell_core.data.demos import COLOR_TOPIC, demonstrations, episode_bags, expert_observations, expert_pairs
@@ -29,7 +29,7 @@ from pickcell_core.learning.ursfo import URSfO, URSfOConfig
 from pickcell_core.sim.cell import PickingCell
 from pickcell_interfaces.srv import ResetScene
 
-from .conftest import BIN, free_domain_id, spin_until
+from .conftest import BIN, check_parameter_sets, free_domain_id, spin_until
 
 pytestmark = pytest.mark.slow
 ROOT = Path(__file__).resolve().parents[2]
@@ -139,6 +139,7 @@ def test_policy_node_publishes_its_q_map_and_takes_new_weights_without_a_restart
         acted = len(heat)
         future = reset.call_async(ResetScene.Request(seed=EVAL_FIRST_SEED + 9, mode="side"))
         spin_until(probe, lambda: future.done() and len(heat) > acted, graph=g)  # still acting, on the new weights
+        assert {p.name for p in policy_node.PARAMS} <= check_parameter_sets(probe, f"{NS}/policy", {"epsilon", "temperature", "seed"})
     finally:
         g.stop()
         probe.destroy_node()
