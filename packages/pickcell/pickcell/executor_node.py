@@ -43,7 +43,7 @@ from pickcell.qos import LATCHED, LATCHED_LAST, REQUESTS, RESULTS
 from pickcell_core.sim import constants as C
 from pickcell_core.sim.camera import Deprojector, Intrinsics
 from pickcell_core.sim.cell import PickingCell
-from pickcell_core.sim.frames import arm_transforms, camera_transform
+from pickcell_core.sim.frames import ArmTree, camera_transform
 from pickcell_core.sim.kinematics import ARM_JOINTS, urdf_path
 from pickcell_core.task import DEFAULT_FAILURE, FAILURE_RULES, may_be_last_attempt, validate_mode
 from pickcell_interfaces.action import ExecutePick
@@ -86,12 +86,13 @@ class ExecutorNode(Node):
         self.rendered = threading.Event()  # the camera has answered the last render request
         self.render_requests = 0  # render requests sent
         self.first_valid_stamp: Time | None = None  # the frame rendered after the last change: the one to pick on
-        self.joint_pub = self.create_publisher(JointState, "joint_states", 10)
+        self.joint_pub = self.create_publisher(JointState, "joint_states", 100)  # as tf: bursts while physics outruns real time
         self.tf_pub = self.create_publisher(TFMessage, "tf", 100)
         self.tf_static_pub = self.create_publisher(TFMessage, "tf_static", LATCHED_LAST)
         self.description_pub = self.create_publisher(String, "robot_description", LATCHED_LAST)
         self.description_pub.publish(String(data=Path(urdf_path()).read_text()))
-        _, fixed = arm_transforms(self.cell.world.robot_id, self.cell.world.client_id)
+        self.arm_tree = ArmTree.of(self.cell.world.robot_id, self.cell.world.client_id)
+        _, fixed = self.arm_tree.transforms(self.cell.world.robot_id, self.cell.world.client_id)
         self.tf_static_pub.publish(tf_message([*fixed, camera_transform()], self.get_clock().now().to_msg()))
         self.state_rate_hz = p["state_rate_hz"]
         if self.state_rate_hz > 0:
@@ -303,7 +304,7 @@ class ExecutorNode(Node):
         msg.position = [float(q) for q in world.joint_positions()]
         msg.velocity = [float(v) for v in world.joint_velocities()]
         self.joint_pub.publish(msg)
-        moving, _ = arm_transforms(world.robot_id, world.client_id)
+        moving, _ = self.arm_tree.transforms(world.robot_id, world.client_id)
         self.tf_pub.publish(tf_message(moving, stamp))
 
     def publish_episode(self, event: int) -> None:

@@ -9,6 +9,8 @@ moving ones on /tf and the fixed ones on /tf_static.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import pybullet as pb
 
@@ -19,30 +21,40 @@ CAMERA_FRAME = "camera_color_optical_frame"
 Transform = tuple[str, str, tuple[float, float, float], tuple[float, float, float, float]]
 
 
-def _link_frames(robot: int, client_id: int) -> dict[int, tuple[tuple, tuple]]:
-    """World pose of every link's URDF frame, by link index (-1: the base)."""
-    inertial_pos, inertial_quat = pb.getBasePositionAndOrientation(robot, physicsClientId=client_id)
-    local_pos, local_quat = pb.getDynamicsInfo(robot, -1, physicsClientId=client_id)[3:5]
-    inv_pos, inv_quat = pb.invertTransform(local_pos, local_quat)
-    frames = {-1: pb.multiplyTransforms(inertial_pos, inertial_quat, inv_pos, inv_quat)}
-    for link in range(pb.getNumJoints(robot, physicsClientId=client_id)):
-        state = pb.getLinkState(robot, link, computeForwardKinematics=True, physicsClientId=client_id)
-        frames[link] = (state[4], state[5])
-    return frames
+@dataclass(frozen=True)
+class ArmTree:
+    """The joint tree of the loaded arm, read from PyBullet once (it is the URDF's and does
+    not change); ``transforms`` then costs one batched link-state query."""
 
+    names: tuple[str, ...]  # child link of each joint, by PyBullet link index
+    parents: tuple[str, ...]  # its parent link
+    parent_index: tuple[int, ...]  # -1: the base
+    fixed: tuple[bool, ...]
+    base_offset: tuple[tuple, tuple]  # the base's URDF frame in its inertial frame
 
-def arm_transforms(robot: int, client_id: int) -> tuple[list[Transform], list[Transform]]:
-    """(moving, fixed) parent -> child transforms of the arm's joints, now."""
-    frames = _link_frames(robot, client_id)
-    moving, fixed = [], []
-    for link in range(pb.getNumJoints(robot, physicsClientId=client_id)):
-        info = pb.getJointInfo(robot, link, physicsClientId=client_id)
-        parent_index = info[16]
-        parent = BASE_FRAME if parent_index == -1 else pb.getJointInfo(robot, parent_index, physicsClientId=client_id)[12].decode()
-        inv_pos, inv_quat = pb.invertTransform(*frames[parent_index])
-        pos, quat = pb.multiplyTransforms(inv_pos, inv_quat, *frames[link])
-        (fixed if info[2] == pb.JOINT_FIXED else moving).append((parent, info[12].decode(), tuple(pos), tuple(quat)))
-    return moving, fixed
+    @classmethod
+    def of(cls, robot: int, client_id: int) -> ArmTree:
+        infos = [pb.getJointInfo(robot, j, physicsClientId=client_id) for j in range(pb.getNumJoints(robot, physicsClientId=client_id))]
+        names = tuple(info[12].decode() for info in infos)
+        parent_index = tuple(info[16] for info in infos)
+        parents = tuple(BASE_FRAME if i == -1 else names[i] for i in parent_index)
+        local_pos, local_quat = pb.getDynamicsInfo(robot, -1, physicsClientId=client_id)[3:5]
+        return cls(
+            names, parents, parent_index, tuple(info[2] == pb.JOINT_FIXED for info in infos), pb.invertTransform(local_pos, local_quat)
+        )
+
+    def transforms(self, robot: int, client_id: int) -> tuple[list[Transform], list[Transform]]:
+        """(moving, fixed) parent -> child transforms of the arm's joints, now."""
+        inertial = pb.getBasePositionAndOrientation(robot, physicsClientId=client_id)
+        states = pb.getLinkStates(robot, range(len(self.names)), computeForwardKinematics=True, physicsClientId=client_id)
+        frames = [state[4:6] for state in states]  # each link's URDF frame in the world
+        base = pb.multiplyTransforms(*inertial, *self.base_offset)
+        moving, fixed = [], []
+        for link, name in enumerate(self.names):
+            parent = base if self.parent_index[link] == -1 else frames[self.parent_index[link]]
+            pos, quat = pb.multiplyTransforms(*pb.invertTransform(*parent), *frames[link])
+            (fixed if self.fixed[link] else moving).append((self.parents[link], name, tuple(pos), tuple(quat)))
+        return moving, fixed
 
 
 def camera_transform() -> Transform:
