@@ -45,18 +45,18 @@ def isolated_env(domain_id: int) -> dict[str, str]:
     return {**os.environ, "ROS_DOMAIN_ID": str(domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
 
 
-def init_ros(domain_id: int) -> None:
-    """rclpy for this process (the command's own driver node), localhost-only as its graph."""
+def init_ros(domain_id: int, context: rclpy.Context | None = None) -> None:
+    """rclpy for this process (the command's own driver node, or a probe's ``context``),
+    localhost-only as its graph."""
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    rclpy.init(args=None, domain_id=domain_id)
+    rclpy.init(args=None, context=context, domain_id=domain_id)
 
 
 def nodes_seen(domain_id: int, listen_s: float = DOMAIN_LISTEN_S) -> list[str]:
     """The ROS nodes (other than a probe of ours) that answer discovery on ``domain_id``
     on this host within ``listen_s``."""
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     context = rclpy.Context()
-    rclpy.init(args=None, context=context, domain_id=domain_id)
+    init_ros(domain_id, context)
     try:
         probe = rclpy.create_node("pickcell_domain_probe", context=context, enable_rosout=False, start_parameter_services=False)
         deadline = time.monotonic() + listen_s

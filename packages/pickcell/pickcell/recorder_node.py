@@ -91,10 +91,14 @@ class RecorderNode(Node):
         if topic in self.latched:
             self.latched[topic] = raw
         if self.bag is not None:
-            msgtype, qos = self.subscribed[topic]
-            self.bag.write(topic, msgtype, now_ns, raw, qos)
+            self.write(topic, now_ns, raw)
         else:  # between episodes: keep the last moments, the next episode may claim them
             self.pending = [m for m in self.pending if m[1] > now_ns - PENDING_NS] + [(topic, now_ns, raw)]
+
+    def write(self, topic: str, stamp_ns: int, raw: bytes) -> None:
+        """One message into the open bag, with its topic's type and publishers' QoS."""
+        msgtype, qos = self.subscribed[topic]
+        self.bag.write(topic, msgtype, stamp_ns, raw, qos)
 
     def on_episode(self, msg: EpisodeEvent) -> None:
         if msg.event == EpisodeEvent.STARTED:
@@ -105,12 +109,10 @@ class RecorderNode(Node):
             fresh = {topic for topic, stamp_ns, _ in self.pending if stamp_ns >= started_ns}  # written below
             for topic, raw in self.latched.items():  # what a late subscriber gets: tf_static, robot_description, ...
                 if raw and topic not in fresh:
-                    msgtype, qos = self.subscribed[topic]
-                    self.bag.write(topic, msgtype, started_ns, raw, qos)
+                    self.write(topic, started_ns, raw)
             for topic, stamp_ns, raw in self.pending:  # arrived before this event did
                 if stamp_ns >= started_ns:
-                    msgtype, qos = self.subscribed[topic]
-                    self.bag.write(topic, msgtype, stamp_ns, raw, qos)
+                    self.write(topic, stamp_ns, raw)
             self.pending = []
             self.get_logger().info(f"episode {msg.episode} (seed {msg.seed}, {msg.mode}) -> {path}")
         elif msg.event == EpisodeEvent.ENDED and self.bag is not None:
