@@ -441,7 +441,7 @@ def test_a_record_all_bag_has_the_viewer_topics_and_a_tf_tree_that_matches_pybul
         capture_output=True,
         text=True,
         timeout=600,
-        env=processes.isolated_env(free_domain_id() + 6),
+        env=processes.isolated_env(free_domain_id() + 30),
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
     (bag,) = (tmp_path / "bags" / "cell_0").iterdir()

@@ -21,7 +21,7 @@ from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
 from pickcell import runtime
-from pickcell.conversions import camera_info_msg, image_msg, pose_msg
+from pickcell.conversions import MAX_SIZE_PX, MIN_SIZE_PX, camera_info_msg, image_msg, pose_msg
 from pickcell.params import Param, declare_all
 from pickcell.qos import LATCHED_LAST
 from pickcell_core.sim.camera import RENDER_PATHS, Camera
@@ -30,7 +30,7 @@ from pickcell_interfaces.msg import ParcelPoses
 from pickcell_interfaces.srv import RenderScene
 
 PARAMS = (
-    Param("obs_size", 160, "Side of the square observation, pixels", 16, 1024),
+    Param("obs_size", 160, "Side of the square observation, pixels", MIN_SIZE_PX, MAX_SIZE_PX),
     Param("render_path", "fast", "fast: render the crop only; full: render 720x1280, crop, resize", choices=RENDER_PATHS),
     Param("frame_id", "camera_color_optical_frame", "Frame of the images (REP 103 optical frame)"),
 )

@@ -36,7 +36,7 @@ from std_msgs.msg import Header, String
 from tqdm import tqdm
 
 from pickcell import runtime
-from pickcell.conversions import OUTCOME_NAMES, image_msg, received_image
+from pickcell.conversions import MAX_SIZE_PX, MIN_SIZE_PX, OUTCOME_NAMES, image_msg, received_image
 from pickcell.params import Param, ParameterError, declare_all
 from pickcell.qos import LATCHED, LATCHED_LAST, RESULTS
 from pickcell_core.learning import checkpoint
@@ -63,7 +63,7 @@ PARAMS = (
     Param("steps", 200_000, "Environment steps (dql, ursfo) or updates (bc)", 1, 10**9),
     Param("cells", 1, "Cells to learn from: /cell_0 ... /cell_<cells-1>", 1, 16),
     Param("mode", "side", "Pick mode of the training episodes", choices=C.MODES),
-    Param("obs_size", 160, "Side of the observations, px (the camera's)", 16, 1024),
+    Param("obs_size", 160, "Side of the observations, px (the camera's)", MIN_SIZE_PX, MAX_SIZE_PX),
     Param("first_seed", 0, "Seed of the first training episode", 0, EVAL_FIRST_SEED - 1),
     Param("seed", 0, "Seeds sampling, exploration and the initial weights", 0, 2**31 - 1),
     Param("width", 1.0, "Q-map network width multiplier (1.0 = the paper's ResNet43-8s; >= 0.15: narrower crashes oneDNN)", 0.15, 4.0),
