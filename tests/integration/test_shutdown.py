@@ -105,27 +105,33 @@ def _node_pid(domain: int, name: str) -> int | None:
 
 
 def test_pickcell_up_restarts_a_killed_node_and_every_episode_scores_as_undisturbed(tmp_path):
-    """SIGKILL of the executor (episode 1), the expert (episode 2) and the camera (episode 3),
-    mid-episode: each is started again, an episode whose world died starts over with its
-    seed, and the three summaries and recorded bags are those of undisturbed episodes."""
+    """SIGKILL of the executor (episode 1), the expert (episode 2), the executor again between
+    episodes 2 and 3 (as the next reset goes out) and the camera (episode 3): each is started
+    again, an episode whose world died starts over with its seed, and the three summaries and
+    recorded bags are those of undisturbed episodes."""
     domain = free_domain_id() + 25
     cmd = [str(BIN / "pickcell"), "up", "--episodes", "3", "--json", "--record", str(tmp_path / "bags")]
     proc = subprocess.Popen(
         [*cmd, "--log-dir", str(tmp_path / "logs"), "--domain-id", str(domain)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
     )
     bags = tmp_path / "bags" / "cell_0"
+    # (victim, killed after s, a summary follows)
+    plan = (("executor", 4.0, True), ("expert", 4.0, True), ("executor", 0.0, False), ("camera", 4.0, True))
     try:
         deadline = time.monotonic() + 300
         while not list(bags.glob("episode_0001_seed_0*")):  # episode 1 runs
             assert proc.poll() is None and time.monotonic() < deadline
             time.sleep(0.2)
         summaries = []
-        for victim in ("executor", "expert", "camera"):
-            time.sleep(4.0)  # mid-episode
+        for victim, after_s, ends in plan:
+            time.sleep(after_s)
             pid = _node_pid(domain, victim)
             assert pid is not None, victim
             os.kill(pid, signal.SIGKILL)
-            summaries.append(json.loads(proc.stdout.readline()))
+            if ends:
+                line = proc.stdout.readline()
+                assert line, f"pickcell up exited after {victim} was killed: {proc.communicate(timeout=60)[1][-3000:]}"
+                summaries.append(json.loads(line))
         _, err = proc.communicate(timeout=600)
     finally:
         if proc.poll() is None:
@@ -133,6 +139,7 @@ def test_pickcell_up_restarts_a_killed_node_and_every_episode_scores_as_undistur
     assert proc.returncode == 0, err[-3000:]
     for victim in ("executor", "expert", "camera"):
         assert f"restarted {victim} of /cell_0" in err
+    assert "restarted executor of /cell_0 (exit code -9; restart 2 of 3)" in err
     cell = PickingCell()
     for seed, s in enumerate(summaries):
         local = run_episode(cell, "expert", seed, "side")

@@ -7,6 +7,7 @@ the trainer node over the cells instead.
 from __future__ import annotations
 
 import math
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -123,24 +124,34 @@ def episode_summary(ep: CellEpisode, cell: int, obs_size: int) -> dict:
     return summary(info, records, parcels_left, ep.wall_s, sum(r.sim_steps for r in ep.results))
 
 
-def start_episode(driver: Driver, graph: Graph, cell: int, seed: int, mode: str, restarted: bool = False) -> None:
-    """Reset ``cell`` to a new episode of ``seed`` and wait for its answer. After its
-    executor was ``restarted``, a request with no answer after RESET_RETRY_S is sent again
-    (the new service can look ready before it is matched: the dead one's lingers in
-    discovery), and the last answer counts."""
+def start_episode(driver: Driver, graph: Graph, cell: int, seed: int, mode: str) -> None:
+    """Reset ``cell`` to a new episode of ``seed`` and wait for its answer. A new executor
+    (started again since the last reset) counts its episodes from 1 again: what was seen of
+    the cell is dropped first. Once the cell's executor has been started again, a request it
+    has not answered after RESET_RETRY_S is sent again (the new service can look ready
+    before it is matched: the dead one's lingers in discovery); one the executor did not
+    live to answer is sent to the next."""
     client = driver.reset_clients[cell]
-    wait_until(driver, graph, client.service_is_ready, READY_TIMEOUT_S, f"/cell_{cell}/reset_scene")
     driver.episodes[cell] = CellEpisode(seed, mode, time.perf_counter())
     deadline = time.monotonic() + READY_TIMEOUT_S
     while True:
+        if graph.take_restarted("executor", cell):
+            driver.forget(cell)
+        wait_until(driver, graph, client.service_is_ready, READY_TIMEOUT_S, f"/cell_{cell}/reset_scene")
+        executor, sent_s = graph.find(cell, "executor"), time.monotonic()
         future = client.call_async(ResetScene.Request(seed=seed, mode=mode))
-        try:
-            wait_until(driver, graph, future.done, RESET_RETRY_S if restarted else READY_TIMEOUT_S, f"/cell_{cell}/reset_scene to answer")
+
+        def answered_or_lost(future=future, executor=executor, sent_s=sent_s) -> bool:
+            if future.done() or graph.find(cell, "executor") is not executor:
+                return True
+            return executor.restarts > 0 and time.monotonic() - sent_s > RESET_RETRY_S
+
+        wait_until(driver, graph, answered_or_lost, READY_TIMEOUT_S, f"/cell_{cell}/reset_scene to answer")
+        if future.done() and graph.find(cell, "executor") is executor:
             break
-        except WaitTimeoutError:
-            client.remove_pending_request(future)
-            if not restarted or time.monotonic() > deadline:
-                raise
+        client.remove_pending_request(future)
+        if time.monotonic() > deadline:
+            raise WaitTimeoutError(f"timed out after {READY_TIMEOUT_S:.0f} s waiting for /cell_{cell}/reset_scene to answer")
     answer = future.result()
     if not answer.success:
         raise GraphError(f"/cell_{cell} refused the reset: {answer.message}")
@@ -183,11 +194,9 @@ def run(
             seen = dict.fromkeys(seeds, 0)
 
             def all_done(cells=tuple(seeds), seen=seen, seeds=seeds) -> bool:
-                for proc in graph.take_restarted():  # a new executor has a new world: the episode starts again
-                    if proc.name == "executor":
-                        driver.forget(proc.cell)
-                        start_episode(driver, graph, proc.cell, seeds[proc.cell], mode, restarted=True)
-                        seen[proc.cell] = 0
+                for c in sorted({p.cell for p in graph.restarted if p.name == "executor"}):  # a new world: the episode starts again
+                    start_episode(driver, graph, c, seeds[c], mode)
+                    seen[c] = 0
                 for c in cells:
                     new = driver.episodes[c].results[seen[c] :]
                     for r in new:
@@ -201,7 +210,10 @@ def run(
                 on_summary(episode_summary(driver.episodes[c], c, obs_size))
                 if graph.record_dir is not None:  # the recorder finishes the bag after close_delay_s
                     bag = graph.record_dir / f"cell_{c}" / f"episode_{driver.episode_ids[c]:04d}_seed_{driver.episodes[c].seed}"
-                    wait_until(driver, graph, (bag / "metadata.yaml").exists, READY_TIMEOUT_S, f"the recorder to close {bag}")
+                    try:
+                        wait_until(driver, graph, (bag / "metadata.yaml").exists, READY_TIMEOUT_S, f"the recorder to close {bag}")
+                    except WaitTimeoutError as err:  # it missed the end: the next episode's start closes it, marked incomplete
+                        print(f"warning: {err}; going on", file=sys.stderr, flush=True)
     finally:
         graph.stop()
         driver.destroy_node()

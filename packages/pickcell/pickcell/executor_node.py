@@ -83,7 +83,8 @@ class ExecutorNode(Node):
         self.lock = threading.Lock()  # one reset or pick at a time
         self.frame_arrived = threading.Condition()
         self.depth_frames: dict[tuple[int, int], np.ndarray] = {}  # stamp -> robot-frame points
-        self.rendered = threading.Event()  # the camera has answered the last render request
+        self.rendered = threading.Event()  # the camera has answered the last render request (none yet)
+        self.rendered.set()
         self.render_requests = 0  # render requests sent
         self.first_valid_stamp: Time | None = None  # the frame rendered after the last change: the one to pick on
         self.joint_pub = self.create_publisher(JointState, "joint_states", 100)  # as tf: bursts while physics outruns real time

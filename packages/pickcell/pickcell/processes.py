@@ -175,9 +175,10 @@ class Graph:
             note = f"restarted {proc.describe()} (exit code {code}; restart {again.restarts} of {self.restarts})"
             print(note, file=sys.stderr, flush=True)
 
-    def take_restarted(self) -> list[NodeProcess]:
-        """The nodes started again since the last call."""
-        taken, self.restarted = self.restarted, []
+    def take_restarted(self, name: str, cell: int | None = None) -> list[NodeProcess]:
+        """The nodes ``name`` (of ``cell``, or of any) started again since they were last taken."""
+        taken = [p for p in self.restarted if p.name == name and cell in (None, p.cell)]
+        self.restarted = [p for p in self.restarted if p not in taken]
         return taken
 
     def find(self, cell: int, name: str) -> NodeProcess:

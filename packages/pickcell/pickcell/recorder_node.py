@@ -24,9 +24,9 @@ from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, Qo
 
 from pickcell import runtime
 from pickcell.params import Param, ParameterError, declare_all
-from pickcell.qos import LATCHED
+from pickcell.qos import LATCHED, RESULTS
 from pickcell_core.data.bags import BagWriter, pickcell_typestore
-from pickcell_interfaces.msg import EpisodeEvent
+from pickcell_interfaces.msg import EpisodeEvent, PickResult
 
 RECORDED_TOPICS = ("camera/color/image_raw", "camera/color/camera_info", "pick_result", "episode")  # the default
 # --record-all: also what a viewer (Foxglove, RViz) needs to show the arm moving and the image placed
@@ -56,9 +56,11 @@ class RecorderNode(Node):
         self.close_timer = None
         self.subscribed: dict[str, tuple[str, list[Qos]]] = {}  # topic -> type, its publishers' QoS
         self.pending: list[tuple[str, int, bytes]] = []
+        self.bag_episode = 0  # the episode id of the open bag
         self.ended = False  # the episode of the open bag ended
         self.latched: dict[str, bytes] = {}  # the last message of each latched topic: every bag starts with it
         self.create_subscription(EpisodeEvent, "episode", self.on_episode, LATCHED)
+        self.create_subscription(PickResult, "pick_result", self.on_pick_result, RESULTS)
         self.create_timer(0.2, self.subscribe_new_topics)
 
     def subscribe_new_topics(self) -> None:
@@ -104,7 +106,7 @@ class RecorderNode(Node):
         if msg.event == EpisodeEvent.STARTED:
             self.close_bag()
             path = self.output_dir / f"episode_{msg.episode:04d}_seed_{msg.seed}"
-            self.bag, self.ended = BagWriter(path, self.typestore), False
+            self.bag, self.bag_episode, self.ended = BagWriter(path, self.typestore), msg.episode, False
             started_ns = Time.from_msg(msg.header.stamp).nanoseconds
             fresh = {topic for topic, stamp_ns, _ in self.pending if stamp_ns >= started_ns}  # written below
             for topic, raw in self.latched.items():  # what a late subscriber gets: tf_static, robot_description, ...
@@ -115,7 +117,18 @@ class RecorderNode(Node):
                     self.write(topic, stamp_ns, raw)
             self.pending = []
             self.get_logger().info(f"episode {msg.episode} (seed {msg.seed}, {msg.mode}) -> {path}")
-        elif msg.event == EpisodeEvent.ENDED and self.bag is not None:
+        elif msg.event == EpisodeEvent.ENDED:
+            self.episode_ended(msg.episode)
+
+    def on_pick_result(self, msg: PickResult) -> None:
+        """An episode's last result ends it too: its end event can be lost (an executor
+        killed before the event's delivery was repaired)."""
+        if msg.done:
+            self.episode_ended(msg.episode)
+
+    def episode_ended(self, episode: int) -> None:
+        """Close the open bag after close_delay_s, if it is that episode's (once)."""
+        if self.bag is not None and episode == self.bag_episode and not self.ended:
             self.ended = True
             self.close_timer = self.create_timer(self.close_delay_s, self.close_bag)
 
