@@ -25,6 +25,7 @@ experiments/results/rl_curves.{json,md,png}.
 from __future__ import annotations
 
 import argparse
+import fcntl
 import json
 import os
 import statistics
@@ -106,10 +107,14 @@ def train_one(variant: str, seed: int) -> None:
 
 
 def ensure_expert_obs(folder: Path, obs_size: int, episodes: int) -> None:
-    """Record expert episodes at ``obs_size`` through the node graph unless present."""
-    if not any(folder.rglob("metadata.yaml")):
-        cmd = [str(Path(sys.executable).with_name("pickcell")), "record-expert", "--episodes", str(episodes), "--obs-size", str(obs_size)]
-        subprocess.run([*cmd, "--out", str(folder), "--log-dir", str(ROOT / "runs" / "record-rl")], check=True)
+    """Record expert episodes at ``obs_size`` through the node graph unless present (one
+    run records them, the others wait for it: the lock)."""
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    with (folder.parent / f"{folder.name}.lock").open("w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not any(folder.rglob("metadata.yaml")):
+            cmd = [str(Path(sys.executable).with_name("pickcell")), "record-expert", "--episodes", str(episodes), "--obs-size", str(obs_size)]
+            subprocess.run([*cmd, "--out", str(folder), "--log-dir", str(ROOT / "runs" / "record-rl")], check=True)
 
 
 def random_baseline(failure: str, seeds: list[int]) -> dict:

@@ -25,7 +25,7 @@ from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, Qo
 from pickcell import runtime
 from pickcell.params import Param, ParameterError, declare_all
 from pickcell.qos import LATCHED, RESULTS
-from pickcell_core.data.bags import BagWriter, pickcell_typestore
+from pickcell_core.data.bags import BagWriter, pickcell_typestore, unused_path
 from pickcell_interfaces.msg import EpisodeEvent, PickResult
 
 RECORDED_TOPICS = ("camera/color/image_raw", "camera/color/camera_info", "pick_result", "episode")  # the default
@@ -105,7 +105,10 @@ class RecorderNode(Node):
     def on_episode(self, msg: EpisodeEvent) -> None:
         if msg.event == EpisodeEvent.STARTED:
             self.close_bag()
-            path = self.output_dir / f"episode_{msg.episode:04d}_seed_{msg.seed}"
+            wanted = self.output_dir / f"episode_{msg.episode:04d}_seed_{msg.seed}"
+            path = unused_path(wanted)
+            if path != wanted:  # an executor started again counts from 1; or a second recorder on this folder
+                self.get_logger().warning(f"{wanted} exists: recording episode {msg.episode} into {path.name}")
             self.bag, self.bag_episode, self.ended = BagWriter(path, self.typestore), msg.episode, False
             started_ns = Time.from_msg(msg.header.stamp).nanoseconds
             fresh = {topic for topic, stamp_ns, _ in self.pending if stamp_ns >= started_ns}  # written below

@@ -76,9 +76,13 @@ class BagWriter:
         self._writer.set_custom_data(COMPLETE_KEY, "true" if complete else "false")
         self._writer.close()
         if not complete:  # <name>_incomplete, or _incomplete_2, ... if an earlier try of the episode was cut too
-            names = (self.path.name + INCOMPLETE_SUFFIX + ("" if k == 1 else f"_{k}") for k in itertools.count(1))
-            self.path = self.path.rename(next(p for p in (self.path.with_name(n) for n in names) if not p.exists()))
+            self.path = self.path.rename(unused_path(self.path.with_name(self.path.name + INCOMPLETE_SUFFIX)))
         return self.path
+
+
+def unused_path(path: Path) -> Path:
+    """``path``, or the first of path_2, path_3, ... that does not exist."""
+    return next(p for p in (path.with_name(path.name + ("" if k == 1 else f"_{k}")) for k in itertools.count(1)) if not p.exists())
 
 
 def is_complete(path: Path) -> bool:
