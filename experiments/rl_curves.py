@@ -113,8 +113,9 @@ def ensure_expert_obs(folder: Path, obs_size: int, episodes: int) -> None:
     with (folder.parent / f"{folder.name}.lock").open("w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         if not any(folder.rglob("metadata.yaml")):
-            cmd = [str(Path(sys.executable).with_name("pickcell")), "record-expert", "--episodes", str(episodes), "--obs-size", str(obs_size)]
-            subprocess.run([*cmd, "--out", str(folder), "--log-dir", str(ROOT / "runs" / "record-rl")], check=True)
+            cmd = [str(Path(sys.executable).with_name("pickcell")), "record-expert", "--episodes", str(episodes)]
+            cmd += ["--obs-size", str(obs_size), "--out", str(folder), "--log-dir", str(ROOT / "runs" / "record-rl")]
+            subprocess.run(cmd, check=True)
 
 
 def random_baseline(failure: str, seeds: list[int]) -> dict:
