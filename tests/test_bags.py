@@ -47,6 +47,12 @@ def test_repair_rebuilds_a_killed_writers_bag_from_its_whole_messages(tmp_path):
     assert 10 <= len(notes) < 30 and notes == [f"{i:06d}" for i in range(len(notes))]
     with pytest.raises(ValueError, match="nothing to repair"):
         repair(repaired, STORE, ended=lambda topic, cdr: False)
+    early = _bag(tmp_path / "episode_0002_seed_2", 3, True)  # killed before its first chunk went out
+    (early / "metadata.yaml").unlink()
+    mcap = next(early.glob("*.mcap"))
+    mcap.write_bytes(mcap.read_bytes()[:100])
+    empty = repair(early, STORE, ended=lambda topic, cdr: True)
+    assert empty.name == "episode_0002_seed_2_incomplete" and not is_complete(empty) and list(read_messages(empty, STORE)) == []
 
 
 def test_demonstrations_leave_out_incomplete_bags_with_a_warning_and_name_an_unreadable_one(tmp_path):

@@ -17,7 +17,7 @@ from .test_graph import ROOT
 
 
 def test_recorder_ends_on_the_last_result_and_never_overwrites_a_bag(tmp_path):
-    domain = free_domain_id() + 60
+    domain = free_domain_id() + 15
     graph = processes.Graph(cells=0, actor="expert", domain_id=domain, log_dir=tmp_path / "logs")
     rclpy.init(args=None, domain_id=domain)
     probe = Node("probe")

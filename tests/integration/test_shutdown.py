@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import time
@@ -104,51 +105,73 @@ def _node_pid(domain: int, name: str) -> int | None:
     return None
 
 
-def test_pickcell_up_restarts_a_killed_node_and_every_episode_scores_as_undisturbed(tmp_path):
-    """SIGKILL of the executor (episode 1), the expert (episode 2), the executor again between
-    episodes 2 and 3 (as the next reset goes out) and the camera (episode 3): each is started
-    again, an episode whose world died starts over with its seed, and the three summaries and
-    recorded bags are those of undisturbed episodes."""
-    domain = free_domain_id() + 25
-    cmd = [str(BIN / "pickcell"), "up", "--episodes", "3", "--json", "--record", str(tmp_path / "bags")]
-    proc = subprocess.Popen(
-        [*cmd, "--log-dir", str(tmp_path / "logs"), "--domain-id", str(domain)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
-    )
+def _bags_of(folder: Path, seed: int, closed: bool = False) -> list[Path]:
+    """The bag folders of episodes of ``seed`` (with metadata.yaml, if ``closed``)."""
+    found = [b for b in folder.glob("episode_*") if re.fullmatch(rf"episode_\d+_seed_{seed}(_.*)?", b.name)]
+    return [b for b in found if not closed or (b / "metadata.yaml").exists()]
+
+
+@pytest.mark.parametrize("command", ["up", "record-expert"])
+def test_a_run_survives_the_kill_of_each_cell_node_losing_at_most_the_interrupted_episode(tmp_path, command):
+    """SIGKILL, in turn, of the executor (episode 1, which then starts over), the expert and
+    the reward node (episode 2), the executor again as episode 3's reset goes out, the camera
+    and the recorder (episode 3): each is started again, and the run ends with the three
+    episodes as undisturbed ones score, complete bags of episodes 1 and 2 identical in picks to
+    an undisturbed run's, and episode 3's bag (its recorder died) repaired and marked incomplete."""
+    domain = free_domain_id() + 25 + (command == "up")
     bags = tmp_path / "bags" / "cell_0"
-    # (victim, killed after s, a summary follows)
-    plan = (("executor", 4.0, True), ("expert", 4.0, True), ("executor", 0.0, False), ("camera", 4.0, True))
-    try:
+    cmd = [str(BIN / "pickcell"), command, "--episodes", "3", "--log-dir", str(tmp_path / "logs"), "--domain-id", str(domain)]
+    cmd += ["--json", "--record", str(tmp_path / "bags")] if command == "up" else ["--out", str(tmp_path / "bags")]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+    def wait_for(condition) -> None:
         deadline = time.monotonic() + 300
-        while not list(bags.glob("episode_0001_seed_0*")):  # episode 1 runs
-            assert proc.poll() is None and time.monotonic() < deadline
-            time.sleep(0.2)
-        summaries = []
-        for victim, after_s, ends in plan:
-            time.sleep(after_s)
-            pid = _node_pid(domain, victim)
-            assert pid is not None, victim
-            os.kill(pid, signal.SIGKILL)
-            if ends:
-                line = proc.stdout.readline()
-                assert line, f"pickcell up exited after {victim} was killed: {proc.communicate(timeout=60)[1][-3000:]}"
-                summaries.append(json.loads(line))
-        _, err = proc.communicate(timeout=600)
+        while not condition():
+            assert proc.poll() is None, f"{command} exited: {proc.communicate(timeout=60)[1][-3000:]}"
+            assert time.monotonic() < deadline, "timed out"
+            time.sleep(0.05)
+
+    def kill(victim: str, after_s: float) -> None:
+        time.sleep(after_s)
+        pid = _node_pid(domain, victim)
+        assert pid is not None, victim
+        os.kill(pid, signal.SIGKILL)
+
+    try:
+        wait_for(lambda: _bags_of(bags, 0))
+        kill("executor", 4.0)
+        wait_for(lambda: _bags_of(bags, 1))
+        kill("expert", 1.0)
+        kill("reward", 1.5)
+        wait_for(lambda: _bags_of(bags, 1, closed=True))
+        kill("executor", 0.0)
+        wait_for(lambda: _bags_of(bags, 2))
+        kill("camera", 1.5)
+        kill("recorder", 1.5)
+        out, err = proc.communicate(timeout=600)
     finally:
         if proc.poll() is None:
             proc.kill()
     assert proc.returncode == 0, err[-3000:]
-    for victim in ("executor", "expert", "camera"):
+    for victim in ("executor", "expert", "reward", "camera", "recorder"):
         assert f"restarted {victim} of /cell_0" in err
-    assert "restarted executor of /cell_0 (exit code -9; restart 2 of 3)" in err
+    assert "restarted executor of /cell_0 (exit code -9; restart 2 of 3)" in err and "(its recorder was killed)" in err
     cell = PickingCell()
-    for seed, s in enumerate(summaries):
-        local = run_episode(cell, "expert", seed, "side")
-        assert s["seed"] == seed and [a["pixel"] for a in s["per_attempt"]] == [a["pixel"] for a in local["per_attempt"]]
-        assert s["picked"] == local["picked"]
-        whole = [b for b in bags.iterdir() if b.name.endswith(f"_seed_{seed}") and is_complete(b)]
-        assert len(whole) == 1, sorted(b.name for b in bags.iterdir())
-        store = pickcell_typestore([ROOT / "msgs_schema" / "pickcell_interfaces" / "msg"])
-        picks = [m for t, _, m in read_messages(whole[0], store) if t == "/cell_0/pick_result"]
-        assert [[p.row, p.col] for p in picks] == [a["pixel"] for a in local["per_attempt"]]
+    local = [run_episode(cell, "expert", seed, "side") for seed in range(3)]
     cell.close()
-    assert any(not is_complete(b) for b in bags.iterdir())  # the episode the executor's death cut
+    if command == "up":
+        summaries = [json.loads(line) for line in out.splitlines()]
+        assert [s["seed"] for s in summaries] == [0, 1, 2]
+        for s, ref in zip(summaries, local, strict=True):
+            assert [a["pixel"] for a in s["per_attempt"]] == [a["pixel"] for a in ref["per_attempt"]] and s["picked"] == ref["picked"]
+    else:
+        assert f"recorded 3 episodes ({sum(ref['picked'] for ref in local)} parcels picked)" in out
+    store = pickcell_typestore([ROOT / "msgs_schema" / "pickcell_interfaces" / "msg"])
+    for seed, ref in enumerate(local):
+        whole = [b for b in _bags_of(bags, seed) if is_complete(b)]
+        assert len(whole) == 1 if seed < 2 else len(whole) <= 1, sorted(b.name for b in bags.iterdir())
+        for bag in whole:  # episode 3's too, if its end reached the recorder before the kill
+            picks = [m for t, _, m in read_messages(bag, store) if t == "/cell_0/pick_result"]
+            assert [[p.row, p.col] for p in picks] == [a["pixel"] for a in ref["per_attempt"]]
+    assert any(not is_complete(b) for b in _bags_of(bags, 0))  # the try the executor's death cut
+    assert all((b / "metadata.yaml").exists() for b in bags.iterdir())  # the killed recorder's bag repaired

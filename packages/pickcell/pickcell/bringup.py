@@ -20,6 +20,7 @@ from pickcell.conversions import OUTCOME_NAMES
 from pickcell.processes import Graph, GraphError, init_ros
 from pickcell.qos import LATCHED, RESULTS
 from pickcell.recorder_node import RECORDED_TOPICS
+from pickcell_core.data.bags import closed_tries
 from pickcell_core.episode import summary
 from pickcell_interfaces.msg import EpisodeEvent, PickResult
 from pickcell_interfaces.srv import ResetScene
@@ -208,10 +209,11 @@ def run(
             wait_until(driver, graph, all_done, EPISODE_WATCHDOG_S, f"episode {episode} to end")
             for c in seeds:
                 on_summary(episode_summary(driver.episodes[c], c, obs_size))
-                if graph.record_dir is not None:  # the recorder finishes the bag after close_delay_s
-                    bag = graph.record_dir / f"cell_{c}" / f"episode_{driver.episode_ids[c]:04d}_seed_{driver.episodes[c].seed}"
+                if graph.record_dir is not None:  # the recorder finishes the bag after close_delay_s (a killed one's is repaired)
+                    folder, bag = graph.record_dir / f"cell_{c}", f"episode_{driver.episode_ids[c]:04d}_seed_{driver.episodes[c].seed}"
                     try:
-                        wait_until(driver, graph, (bag / "metadata.yaml").exists, READY_TIMEOUT_S, f"the recorder to close {bag}")
+                        closed = lambda f=folder, b=bag: closed_tries(f, b)  # noqa: E731
+                        wait_until(driver, graph, closed, READY_TIMEOUT_S, f"the recorder to close {folder / bag}")
                     except WaitTimeoutError as err:  # it missed the end: the next episode's start closes it, marked incomplete
                         print(f"warning: {err}; going on", file=sys.stderr, flush=True)
     finally:

@@ -168,37 +168,20 @@ def bag_repair(
 ) -> None:
     """Rebuild metadata.yaml of bags whose recorder was killed (as `ros2 bag reindex`), from
     the whole messages of their MCAP files; a bag without its episode's end is marked incomplete."""
-    import struct
-
-    from ament_index_python.packages import get_package_share_directory
-    from rosbags.serde import SerdeError
-
-    from pickcell_core.data.bags import pickcell_typestore, repair
-    from pickcell_interfaces.msg import EpisodeEvent
-
-    store = pickcell_typestore([Path(get_package_share_directory("pickcell_interfaces")) / "msg"])
-    event_type = "pickcell_interfaces/msg/EpisodeEvent"
-
-    def ended(topic: str, cdr: bytes) -> bool:
-        try:
-            return topic.endswith("/episode") and store.deserialize_cdr(cdr, event_type).event == EpisodeEvent.ENDED
-        except (SerdeError, ValueError, IndexError, struct.error):  # a cut or foreign message shows no end
-            return False
+    from pickcell.recorder_node import repair_bags
 
     if not path.is_dir():
         typer.echo(f"error: {path} is not a directory", err=True)
         raise typer.Exit(2)
-    broken = sorted({p.parent for p in path.rglob("*.mcap") if not (p.parent / "metadata.yaml").is_file()})
-    if not broken:
+    try:
+        repaired = repair_bags(path)
+    except ValueError as err:
+        typer.echo(f"error: {err}", err=True)
+        raise typer.Exit(1) from err
+    if not repaired:
         typer.echo(f"nothing to repair under {path}: every bag has its metadata.yaml")
-        return
-    for bag in broken:
-        try:
-            repaired = repair(bag, store, ended)
-        except ValueError as err:
-            typer.echo(f"error: {err}", err=True)
-            raise typer.Exit(1) from err
-        typer.echo(f"repaired {repaired}")
+    for bag in repaired:
+        typer.echo(f"repaired {bag}")
 
 
 def main() -> None:

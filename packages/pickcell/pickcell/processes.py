@@ -160,8 +160,8 @@ class Graph:
 
     def check(self, but: NodeProcess | None = None) -> None:
         """Start a dead cell node again (after 2^k s, k = its restarts so far) while it has
-        restarts left, noting it in ``restarted``; otherwise GraphError naming the first
-        node (other than ``but``) that has exited."""
+        restarts left, noting it in ``restarted`` (a recorder's open bag is repaired first);
+        otherwise GraphError naming the first node (other than ``but``) that has exited."""
         for proc in list(self.processes):
             code = None if proc is but else proc.popen.poll()
             if code is None:
@@ -170,6 +170,11 @@ class Graph:
                 raise GraphError(f"node {proc.describe()} exited with code {code}:\n{proc.log_tail()}")
             time.sleep(2.0**proc.restarts)
             self.processes.remove(proc)
+            if proc.name == RECORDER and self.record_dir is not None:  # the bag it had open, marked incomplete
+                from pickcell.recorder_node import repair_bags
+
+                for bag in repair_bags(self.record_dir / f"cell_{proc.cell}"):
+                    print(f"repaired {bag} (its recorder was killed)", file=sys.stderr, flush=True)
             again = self.spawn(proc.cell, proc.name, proc.args, proc.console, proc.restarts + 1)
             self.restarted.append(again)
             note = f"restarted {proc.describe()} (exit code {code}; restart {again.restarts} of {self.restarts})"

@@ -9,11 +9,15 @@ reliability. A bag closed before its episode's end (the next episode started, or
 recorder was stopped: a node of the cell died) is marked incomplete (``_incomplete``
 name, ``custom_data``). A latched topic's last message (tf_static, robot_description,
 camera_info) opens every bag, as a subscriber joining then would get it. Stops cleanly on
-SIGINT/SIGTERM.
+SIGINT/SIGTERM. A recorder started during an episode (after its predecessor died) records
+from the next episode on: episode events stamped before its start are the topic's history.
+``repair_bags`` rebuilds what a killed recorder left (`pickcell bag repair`, and a
+supervisor before it starts the recorder again).
 """
 
 from __future__ import annotations
 
+import struct
 from pathlib import Path
 
 from ament_index_python.packages import get_package_share_directory
@@ -21,11 +25,12 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+from rosbags.serde import SerdeError
 
 from pickcell import runtime
 from pickcell.params import Param, ParameterError, declare_all
 from pickcell.qos import LATCHED, RESULTS
-from pickcell_core.data.bags import BagWriter, pickcell_typestore, unused_path
+from pickcell_core.data.bags import BagWriter, pickcell_typestore, repair, unused_path
 from pickcell_interfaces.msg import EpisodeEvent, PickResult
 
 RECORDED_TOPICS = ("camera/color/image_raw", "camera/color/camera_info", "pick_result", "episode")  # the default
@@ -59,6 +64,7 @@ class RecorderNode(Node):
         self.bag_episode = 0  # the episode id of the open bag
         self.ended = False  # the episode of the open bag ended
         self.latched: dict[str, bytes] = {}  # the last message of each latched topic: every bag starts with it
+        self.started_ns = self.get_clock().now().nanoseconds  # events stamped before: history, not recorded
         self.create_subscription(EpisodeEvent, "episode", self.on_episode, LATCHED)
         self.create_subscription(PickResult, "pick_result", self.on_pick_result, RESULTS)
         self.create_timer(0.2, self.subscribe_new_topics)
@@ -103,6 +109,10 @@ class RecorderNode(Node):
         self.bag.write(topic, msgtype, stamp_ns, raw, qos)
 
     def on_episode(self, msg: EpisodeEvent) -> None:
+        if Time.from_msg(msg.header.stamp).nanoseconds < self.started_ns:
+            if msg.event == EpisodeEvent.STARTED:
+                self.get_logger().info(f"episode {msg.episode} (seed {msg.seed}) started before this recorder: not recorded")
+            return
         if msg.event == EpisodeEvent.STARTED:
             self.close_bag()
             wanted = self.output_dir / f"episode_{msg.episode:04d}_seed_{msg.seed}"
@@ -153,6 +163,23 @@ class RecorderNode(Node):
         """Close the bag in progress before going (SIGINT/SIGTERM)."""
         self.close_bag()
         super().destroy_node()
+
+
+def repair_bags(folder: Path) -> list[Path]:
+    """Rebuild metadata.yaml of the bags under ``folder`` whose recorder was killed (as
+    `ros2 bag reindex`), from the whole messages of their MCAP files; a bag without its
+    episode's end is marked incomplete. The repaired bags; ValueError if one cannot be."""
+    store = pickcell_typestore([Path(get_package_share_directory("pickcell_interfaces")) / "msg"])
+    event_type = "pickcell_interfaces/msg/EpisodeEvent"
+
+    def ended(topic: str, cdr: bytes) -> bool:
+        try:
+            return topic.endswith("/episode") and store.deserialize_cdr(cdr, event_type).event == EpisodeEvent.ENDED
+        except (SerdeError, ValueError, IndexError, struct.error):  # a cut or foreign message shows no end
+            return False
+
+    broken = sorted({p.parent for p in Path(folder).rglob("*.mcap") if not (p.parent / "metadata.yaml").is_file()})
+    return [repair(bag, store, ended) for bag in broken]
 
 
 def bag_qos(profile: QoSProfile) -> Qos:

@@ -16,6 +16,7 @@ writer was killed has no metadata.yaml; ``repair`` rebuilds it from the MCAP str
 from __future__ import annotations
 
 import itertools
+import re
 import shutil
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
@@ -80,6 +81,13 @@ class BagWriter:
         return self.path
 
 
+def closed_tries(folder: Path, name: str) -> list[Path]:
+    """The closed bags (with metadata.yaml) of the episode bag ``name`` in ``folder``: the
+    bag itself and its tries (name_2, ..., name_incomplete, name_incomplete_2, ...)."""
+    tries = re.compile(re.escape(name) + rf"(_\d+|{INCOMPLETE_SUFFIX}(_\d+)?)?")
+    return sorted(p for p in Path(folder).glob(f"{name}*") if tries.fullmatch(p.name) and (p / "metadata.yaml").is_file())
+
+
 def unused_path(path: Path) -> Path:
     """``path``, or the first of path_2, path_3, ... that does not exist."""
     return next(p for p in (path.with_name(path.name + ("" if k == 1 else f"_{k}")) for k in itertools.count(1)) if not p.exists())
@@ -129,9 +137,7 @@ def repair(path: Path, typestore: Typestore, ended: Callable[[str, bytes], bool]
                 channels[record.id] = (record.topic, schemas[record.schema_id], qos)
             elif isinstance(record, Message) and record.channel_id in channels:
                 messages.append((record.log_time, record.channel_id, bytes(record.data)))
-    if not messages:
-        raise ValueError(f"bag {path}: no whole message in {', '.join(f.name for f in files)}")
-    complete = any(ended(channels[c][0], data) for _, c, data in messages)
+    complete = any(ended(channels[c][0], data) for _, c, data in messages)  # (none whole: an empty bag, incomplete)
     broken = path.with_name(path.name + ".broken")
     path.rename(broken)
     writer = BagWriter(path, typestore)
