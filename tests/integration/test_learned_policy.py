@@ -18,7 +18,7 @@ from rosbags.rosbag2 import Reader
 from sensor_msgs.msg import Image
 from std_msgs.msg import String
 
-from pickcell import policy_node, processes
+from pickcell import discriminator_node, policy_node, processes, trainer_node
 from pickcell.qos import LATCHED
 from pickcell_core.data.bags import BagWriter, pickcell_typestore
 from pickcell_core.data.demos import COLOR_TOPIC, demonstrations, episode_bags, expert_observations, expert_pairs
@@ -224,11 +224,17 @@ def test_ursfo_reads_only_observations_a_bag_without_the_action_topic_gives_the_
         assert torch.equal(p, q)
 
 
-def test_ursfo_through_the_node_graph_trainer_policy_reward_and_discriminator(bc_checkpoint, tmp_path):
-    out = tmp_path / "run"
+@pytest.fixture(scope="module")
+def ursfo_run(bc_checkpoint, tmp_path_factory):
+    """A short ursfo run through the node graph (2 cells): its output folder, its log folder and the process."""
+    tmp = tmp_path_factory.mktemp("ursfo")
     args = ["train", "ursfo", "--expert-obs", str(bc_checkpoint[2]), "--steps", "24", "--width", "0.25", "--batch", "4"]
     args += ["--seed-steps", "6", "--lambda2", "v2", "--lambda2-horizon", "1000", "--checkpoint-every", "12", "--cells", "2"]
-    proc = _run([*args, "--out", str(out), "--log-dir", str(tmp_path / "logs")], 7)
+    return tmp / "run", tmp / "logs", _run([*args, "--out", str(tmp / "run"), "--log-dir", str(tmp / "logs")], 7)
+
+
+def test_ursfo_through_the_node_graph_trainer_policy_reward_and_discriminator(ursfo_run):
+    out, logs, proc = ursfo_run
     assert "ursfo:" in proc.stderr  # the trainer's progress bar
     assert sorted(p.name for p in out.glob("step_*.json")) == ["step_00000012.json", "step_00000024.json"]
     meta = json.loads((out / "step_00000024.json").read_text())
@@ -239,6 +245,24 @@ def test_ursfo_through_the_node_graph_trainer_policy_reward_and_discriminator(bc
     assert any(r["style"] > 0.0 for r in rewards)  # ... which asked the discriminator node
     for r in rewards:  # r_tot = lambda1 * f + lambda2 * style, lambda2 near 2 early in v2
         assert r["total"] == pytest.approx(r["task"] + 2.0 * r["style"], abs=0.1)
-    logs = {p.name for p in (tmp_path / "logs").iterdir()}
-    assert {"trainer.log", "discriminator.log", "cell_0_policy.log", "cell_1_policy.log"} <= logs
-    assert "loaded weights of step" in (tmp_path / "logs" / "cell_1_policy.log").read_text()
+    assert {"trainer.log", "discriminator.log", "cell_0_policy.log", "cell_1_policy.log"} <= {p.name for p in logs.iterdir()}
+    assert "loaded weights of step" in (logs / "cell_1_policy.log").read_text()
+
+
+def test_every_parameter_of_the_trainer_and_the_discriminator_is_fixed_at_start_up(ursfo_run, tmp_path):
+    """`ros2 param set` of each declared parameter is refused (read-only): neither node applies one while it runs."""
+    domain = free_domain_id() + 9
+    g = processes.Graph(cells=0, actor="expert", domain_id=domain, log_dir=tmp_path / "logs")
+    rclpy.init(args=None, domain_id=domain)
+    probe = Node("probe")
+    try:
+        trainer = ["-p", "algorithm:=dql", "-p", f"out_dir:={tmp_path / 'run'}", "-p", "width:=0.25", "-p", "device:=cpu"]
+        g.spawn(None, "trainer", trainer)
+        g.spawn(None, "discriminator", ["-p", f"checkpoint:={ursfo_run[0] / 'step_00000024.safetensors'}"])
+        assert {p.name for p in trainer_node.PARAMS} <= check_parameter_sets(probe, "/trainer", set())
+        assert {p.name for p in discriminator_node.PARAMS} <= check_parameter_sets(probe, "/discriminator", set())
+        g.check()  # both alive
+    finally:
+        g.stop()
+        probe.destroy_node()
+        rclpy.try_shutdown()
