@@ -38,6 +38,7 @@
     gp_weight: 10.0                         # ursfo: gradient penalty weight on expert pairs
     checkpoint_every: 10000                 # Steps between checkpoints
     keep_checkpoints: 0                     # Checkpoints kept in out_dir, the newest (0: every one)
+    stall_timeout_s: 30.0                   # A playing cell that shows nothing for this long starts its episode over, s
     sync_every: 50                          # Steps between weight announcements to the policy (and discriminator) nodes
     torch_threads: 0                        # torch intra-op threads of the learner (0: every core; cells overlap its updates)
     share_cores: true                       # dql/ursfo: the learner takes one torch thread fewer for each cell that is playing

@@ -8,6 +8,7 @@ import os
 import re
 import signal
 import subprocess
+import threading
 import time
 from pathlib import Path
 
@@ -19,6 +20,7 @@ from pickcell import processes
 from pickcell.qos import RESULTS
 from pickcell_core.data.bags import is_complete, pickcell_typestore, read_messages
 from pickcell_core.episode import run_episode
+from pickcell_core.learning import checkpoint
 from pickcell_core.sim.cell import PickingCell
 from pickcell_interfaces.msg import PickResult
 from pickcell_interfaces.srv import ResetScene
@@ -175,3 +177,55 @@ def test_a_run_survives_the_kill_of_each_cell_node_losing_at_most_the_interrupte
             assert [[p.row, p.col] for p in picks] == [a["pixel"] for a in ref["per_attempt"]]
     assert any(not is_complete(b) for b in _bags_of(bags, 0))  # the try the executor's death cut
     assert all((b / "metadata.yaml").exists() for b in bags.iterdir())  # the killed recorder's bag repaired
+
+
+def test_training_survives_the_kill_of_each_cell_node_and_learns_each_episode_once(tmp_path):
+    """`pickcell train dql` on one cell: SIGKILL of the executor mid-episode (the trainer hears
+    nothing from the cell, drops what it had not learned of the episode and starts it over with
+    its seed), then of the policy, the camera and the reward node in the episode started over:
+    each is started again, the run ends at its last step, and every episode it logged is a
+    whole one, each seed once and in order."""
+    domain = free_domain_id() + 27
+    out = tmp_path / "run"
+    cmd = [str(BIN / "pickcell"), "train", "dql", "--steps", "168", "--obs-size", "64", "--width", "0.25", "--batch", "4"]
+    cmd += ["--seed-steps", "42", "--checkpoint-every", "84", "--out", str(out), "--log-dir", str(tmp_path / "logs")]
+    cmd += ["--domain-id", str(domain)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(proc.stderr), daemon=True)
+    reader.start()
+
+    def wait_for(text: str, times: int = 1) -> None:
+        deadline = time.monotonic() + 300
+        while sum(text in line for line in list(lines)) < times:
+            assert proc.poll() is None, "".join(lines)[-3000:]
+            assert time.monotonic() < deadline, "timed out"
+            time.sleep(0.05)
+
+    def kill(victim: str, after_s: float) -> None:
+        time.sleep(after_s)
+        pid = _node_pid(domain, victim)
+        assert pid is not None, victim
+        os.kill(pid, signal.SIGKILL)
+
+    try:
+        wait_for("/cell_0: episode 1 started (seed 0)")
+        kill("executor", 3.0)
+        wait_for("seed 0 starts over")
+        wait_for("/cell_0: episode 1 started (seed 0)", times=2)  # by the new executor
+        for victim in ("policy", "camera", "reward"):
+            kill(victim, 2.0)
+        proc.wait(timeout=600)
+        reader.join(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    err = "".join(lines)
+    assert proc.returncode == 0, err[-3000:]
+    for victim in ("executor", "policy", "camera", "reward"):
+        assert f"restarted {victim} of /cell_0" in err
+    assert "its episode is lost" in err
+    rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
+    seeds = [r["seed"] for r in rows if r["kind"] == "episode"]
+    assert len(seeds) >= 3 and seeds == list(range(len(seeds))), seeds
+    assert checkpoint.newest(out).name == "step_00000168.safetensors"

@@ -398,3 +398,25 @@ def test_transitions_of_an_episode_wait_for_its_start_even_with_both_frames_in()
     (first,) = cell.ready()
     assert first.first and first.record.episode == 2 and first.obs[0, 0, 0] == 11 and first.next_obs[0, 0, 0] == 12
     assert cell.complete(1) and cell.dropped == 0
+
+
+def test_a_given_up_episode_leaves_its_results_out_and_the_one_started_over_begins_a_new_stream():
+    """The trainer gives an episode up when its cell's executor died: what of it the learner has
+    not had is dropped; the episode started again (a new number) is its own replay stream."""
+    from pickcell_core.learning.transitions import CellTransitions
+
+    cell = CellTransitions(frames_kept=8)
+    cell.start(1)
+    for frame in (10, 11, 12):
+        cell.add_frame((frame, 0), _frame(frame))
+    cell.add_result(_record(1, 0, 10))
+    cell.add_result(_record(1, 1, 11))
+    (learned,) = cell.ready(limit=1)
+    assert learned.first and len(cell.pending) == 1
+    assert cell.drop(1) == 1 and cell.episode is None and not cell.pending and cell.dropped == 1
+    cell.start(2)
+    cell.add_result(_record(2, 0, 12))
+    cell.add_frame((13, 0), _frame(13))
+    (again,) = cell.ready()
+    assert again.first and again.record.episode == 2 and again.obs[0, 0, 0] == 12
+    assert cell.drop(7) == 0 and cell.episode == 2  # an episode it does not have: nothing changes

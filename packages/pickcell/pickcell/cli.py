@@ -9,16 +9,9 @@ from typing import Annotated
 import typer
 
 from pickcell.choices import Actor, Failure, Mode, Policy, RenderPath
-from pickcell.cli_support import DomainId
+from pickcell.cli_support import DomainId, Restarts
 from pickcell.learning_cli import evaluate, train_app
 
-Restarts = Annotated[
-    int,
-    typer.Option(
-        min=0,
-        help="A cell node that dies is started again this many times (after 1, 2, 4 ... s; its episode starts over); 0: it ends the run.",
-    ),
-]
 FAILURE_HELP = "What a failed attempt does: discard (takes the last-generated parcel away, as the paper's code) or keep."
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="pickcell: learning sequential picking from pixels.")
 app.add_typer(train_app, name="train")

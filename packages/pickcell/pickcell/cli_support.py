@@ -1,5 +1,5 @@
-"""What the command line's graph commands share: the --domain-id option and its default,
-one way to report a failed graph."""
+"""What the command line's graph commands share: the --domain-id and --restarts options,
+the domain's default, one way to report a failed graph."""
 
 from __future__ import annotations
 
@@ -13,6 +13,14 @@ DomainId = Annotated[
     int | None,
     typer.Option(
         min=0, max=232, help="ROS_DOMAIN_ID of the graph (default: $ROS_DOMAIN_ID if set, else one with no other node on it, checked)."
+    ),
+]
+
+Restarts = Annotated[
+    int,
+    typer.Option(
+        min=0,
+        help="A cell node that dies is started again this many times (after 1, 2, 4 ... s; its episode starts over); 0: it ends the run.",
     ),
 ]
 

@@ -19,7 +19,7 @@ from typing import Annotated
 import typer
 
 from pickcell.choices import Critic, Exploration, Failure, Loss, Mode, Preset
-from pickcell.cli_support import DomainId
+from pickcell.cli_support import DomainId, Restarts
 
 train_app = typer.Typer(no_args_is_help=True, help="Train a pick policy: bc, dql or ursfo.")
 
@@ -42,9 +42,18 @@ FailureOpt = Annotated[
 
 
 def _through_graph(
-    algorithm: str, params: dict, out: Path, cells: int, obs_size: int, log_dir: Path, domain_id: int | None, failure: str = "discard"
+    algorithm: str,
+    params: dict,
+    out: Path,
+    cells: int,
+    obs_size: int,
+    log_dir: Path,
+    domain_id: int | None,
+    failure: str = "discard",
+    restarts: int = 0,
 ) -> None:
-    """Run the trainer node with ``params`` over ``cells`` cells; exit with its code."""
+    """Run the trainer node with ``params`` over ``cells`` cells (a cell node that dies is
+    started again up to ``restarts`` times); exit with the trainer's code."""
     from pickcell import bringup, processes
     from pickcell.cli_support import graph_domain, graph_errors
     from pickcell_core.learning import checkpoint
@@ -53,7 +62,7 @@ def _through_graph(
         return ("true" if v else "false") if isinstance(v, bool) else str(v)
 
     args = [a for k, v in params.items() for a in ("-p", f"{k}:={value(v)}")]
-    graph = processes.Graph(cells=cells, actor="policy", domain_id=graph_domain(domain_id), log_dir=log_dir)
+    graph = processes.Graph(cells=cells, actor="policy", domain_id=graph_domain(domain_id), log_dir=log_dir, restarts=restarts)
     # A training cell sends its arm's state at each waypoint only: no one views it, and 30 Hz of
     # joint_states and tf makes an episode's physics ≈ 30 % slower (4.5 -> 5.9 s, measured).
     executor = ["-p", f"failure:={failure}", "-p", "state_rate_hz:=0.0"]
@@ -167,6 +176,7 @@ def _rl_command(algorithm: str):
         in_process: InProcess = False,
         cells: Annotated[int, typer.Option(min=1, max=16, help="Graph runs: cells to learn from.")] = 1,
         domain_id: DomainId = None,
+        restarts: Restarts = 3,
         log_dir: LogDir = Path("runs/train-logs"),
     ) -> None:
         from pickcell_core.learning.dql import DQLConfig
@@ -209,7 +219,7 @@ def _rl_command(algorithm: str):
             params["cells"] = cells
             if expert_obs is not None:
                 params["expert_obs"] = expert_obs.resolve()
-            _through_graph(algorithm, params, out, cells, size, log_dir, domain_id, failure.value)
+            _through_graph(algorithm, params, out, cells, size, log_dir, domain_id, failure.value, restarts)
             return
         rl = {
             "steps": steps,

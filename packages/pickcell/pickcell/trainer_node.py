@@ -9,7 +9,13 @@ in-process training. The cells' ``policy`` nodes act with the trainer's newest w
 (``actor.safetensors`` in out_dir, announced on ``/cell_<c>/policy/weights`` every
 ``sync_every`` steps) and its epsilon (set as their parameter); for ursfo the
 ``discriminator`` node gets new weights too, each cell's reward node gets lambda2, and
-the trainer logs the reward service's (f, style, r_tot) of each transition. The learner
+the trainer logs the reward service's (f, style, r_tot) of each transition. A cell that shows
+nothing for ``stall_timeout_s`` while it plays (its executor died and was started again:
+the reset or the episode's results are lost) starts its episode over with the same seed, the
+episode's results not yet learned from dropped; the trainer numbers episodes itself (by the
+executor's number and the seed), as a new executor counts from 1 again. The schedules go
+out again with every weight announcement, so that a policy or reward node started again
+gets them. The learner
 itself recomputes r_tot with its current D for every minibatch. The trainer spins itself
 (``spin``): it reads every message that is there, then learns from one transition, so that
 results never queue behind updates. It exits when ``steps`` environment steps are done, after
@@ -94,6 +100,7 @@ PARAMS = (
     Param("gp_weight", 10.0, "ursfo: gradient penalty weight on expert pairs", 0.0, 1000.0),
     Param("checkpoint_every", 10_000, "Steps between checkpoints", 1, 10**9),
     Param("keep_checkpoints", 0, "Checkpoints kept in out_dir, the newest (0: every one)", 0, 10**6),
+    Param("stall_timeout_s", 30.0, "A playing cell that shows nothing for this long starts its episode over, s", 1.0, 3600.0),
     Param("sync_every", 50, "Steps between weight announcements to the policy (and discriminator) nodes", 1, 10**9),
     Param("torch_threads", 0, "Torch intra-op threads of the learner (0: every core)", 0, 256),
     Param("share_cores", True, "dql/ursfo: the learner takes one torch thread fewer for each cell that is playing"),
@@ -107,7 +114,11 @@ class CellStream:
     def __init__(self) -> None:
         self.transitions = CellTransitions(FRAMES_KEPT)
         self.seed = -1  # of the newest episode
-        self.seeds: dict[int, int] = {}  # episode -> seed, until its last transition is learned from
+        self.key = 0  # the trainer's number of the newest episode asked for
+        self.keys: dict[tuple[int, int], int] = {}  # (the executor's episode number, seed) -> key, of the episodes started
+        self.seeds: dict[int, int] = {}  # key -> seed, until its episode's last transition is learned from
+        self.reset_future = None  # the reset asked for last
+        self.progress_s = 0.0  # when the cell last showed progress: a reset sent or answered, a result (monotonic)
         self.picked = 0  # successes so far of the episode being learned from
         self.resetting = False
         self.ended = False
@@ -194,7 +205,9 @@ class TrainerNode(Node):
 
     # --- weights and schedules for the other nodes
     def publish_weights(self) -> None:
-        """Write actor.safetensors (Q network, and D for ursfo) and announce it."""
+        """Write actor.safetensors (Q network, and D for ursfo) and announce it; the
+        schedules go out again next (to nodes started again since)."""
+        self.sent_epsilon = self.sent_lambda2 = None
         path = checkpoint.save(self.out_dir / "actor", *self._actor_state())
         for pub in self.weights_pubs:
             pub.publish(String(data=str(path.resolve())))
@@ -233,34 +246,66 @@ class TrainerNode(Node):
         if sum(len(cell.transitions.pending) for cell in self.cells) > C.ATTEMPTS_PER_EPISODE:
             return  # the cells together run at most an episode ahead of the learner
         for c, cell in enumerate(self.cells):
-            if cell.idle() and not cell.resetting and self.resets[c].service_is_ready() and self.policy_listens(c):
+            if cell.playing() and time.monotonic() - cell.progress_s > self.p["stall_timeout_s"]:
+                self.start_over(c)
+            elif cell.idle() and not cell.resetting and self.resets[c].service_is_ready() and self.policy_listens(c):
                 self.start_episode(c)
 
     def policy_listens(self, c: int) -> bool:
         topic = f"/cell_{c}/camera/color/image_raw"
         return any(i.node_name == "policy" for i in self.get_subscriptions_info_by_topic(topic))
 
-    def start_episode(self, c: int) -> None:
+    def start_episode(self, c: int, seed: int | None = None) -> None:
+        """Reset cell ``c`` to a new episode: of the next seed, or of ``seed`` (one started over)."""
         cell = self.cells[c]
-        cell.resetting, cell.seed = True, self.p["first_seed"] + self.next_episode
-        self.next_episode += 1
-        future = self.resets[c].call_async(ResetScene.Request(seed=cell.seed, mode=self.p["mode"]))
-        future.add_done_callback(lambda f, c=c: self.on_reset(c, f))
+        if seed is None:
+            seed, self.next_episode = self.p["first_seed"] + self.next_episode, self.next_episode + 1
+        cell.resetting, cell.seed, cell.key, cell.progress_s = True, seed, cell.key + 1, time.monotonic()
+        cell.reset_future = self.resets[c].call_async(ResetScene.Request(seed=seed, mode=self.p["mode"]))
+        cell.reset_future.add_done_callback(lambda f, c=c: self.on_reset(c, f))
 
     def on_reset(self, c: int, future) -> None:
         cell, answer = self.cells[c], future.result()
+        if future is not cell.reset_future:
+            return  # a reset given up on (and sent again)
         if not answer.success:
             self.get_logger().error(f"/cell_{c} refused the reset: {answer.message}")
             self.exit_code = 1
             return
-        cell.ended, cell.resetting = False, False
-        cell.seeds[answer.episode] = cell.seed
-        cell.transitions.start(answer.episode)
+        cell.ended, cell.resetting, cell.progress_s = False, False, time.monotonic()
+        cell.keys[(answer.episode, cell.seed)] = cell.key
+        cell.seeds[cell.key] = cell.seed
+        cell.transitions.start(cell.key)
         self.get_logger().info(f"/cell_{c}: episode {answer.episode} started (seed {cell.seed})")
+
+    def start_over(self, c: int) -> None:
+        """Cell ``c`` showed nothing for stall_timeout_s while it played: its reset or its
+        episode is lost (its executor died); drop what is left of the episode and start it
+        over with its seed."""
+        cell = self.cells[c]
+        if cell.resetting:
+            self.resets[c].remove_pending_request(cell.reset_future)
+            lost = "its reset was not answered"
+        else:
+            lost = f"its episode is lost, {cell.transitions.drop(cell.key)} results not learned from dropped"
+            cell.seeds.pop(cell.key, None)
+        cell.keys = {k: key for k, key in cell.keys.items() if key != cell.key}
+        quiet = f"nothing for {self.p['stall_timeout_s']:.0f} s"
+        self.get_logger().warning(f"/cell_{c}: {quiet} ({lost}; did its executor restart?): seed {cell.seed} starts over")
+        self.start_episode(c, cell.seed)
+
+    def episode_key(self, cell: CellStream, episode: int, seed: int) -> int | None:
+        """The trainer's number of a cell's episode (the executor's number and the seed name
+        it); None for one the trainer did not start or gave up on."""
+        key = cell.keys.get((episode, seed))
+        if key is None and cell.resetting and seed == cell.seed:
+            return cell.key  # a result that came before the reset's answer
+        return key
 
     def on_episode(self, c: int, msg: EpisodeEvent) -> None:
         cell = self.cells[c]
-        if msg.event == EpisodeEvent.ENDED and msg.episode == cell.transitions.episode and not cell.ended:
+        key = self.episode_key(cell, msg.episode, msg.seed)
+        if msg.event == EpisodeEvent.ENDED and key is not None and key == cell.transitions.episode and not cell.ended:
             cell.ended, cell.ended_s, cell.attempts = True, time.monotonic(), msg.attempts
 
     # --- transitions
@@ -282,11 +327,14 @@ class TrainerNode(Node):
         self.cells[c].transitions.add_frame((msg.header.stamp.sec, msg.header.stamp.nanosec), frame.copy())
 
     def on_result(self, c: int, msg: PickResult) -> None:
-        if msg.outcome != PickResult.REJECTED:
+        cell = self.cells[c]
+        key = self.episode_key(cell, msg.episode, msg.seed)
+        if msg.outcome != PickResult.REJECTED and key is not None:
+            cell.progress_s = time.monotonic()
             stamp = (msg.frame_stamp.sec, msg.frame_stamp.nanosec)
             outcome = OUTCOME_NAMES.get(msg.outcome, "unknown")
-            record = PickRecord(msg.episode, msg.step, stamp, (msg.row, msg.col), msg.task_reward, outcome, msg.parcels_left, msg)
-            self.cells[c].transitions.add_result(record)
+            record = PickRecord(key, msg.step, stamp, (msg.row, msg.col), msg.task_reward, outcome, msg.parcels_left, msg)
+            cell.transitions.add_result(record)
 
     # --- learning between callbacks
     def spin(self, executor: Executor) -> None:

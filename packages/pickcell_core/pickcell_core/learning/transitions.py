@@ -83,6 +83,16 @@ class CellTransitions:
         self.pending = [r for r in self.pending if r.episode in self.episodes and r not in lost]
         self.received = sum(r.episode == episode for r in self.pending)
 
+    def drop(self, episode: int) -> int:
+        """Give ``episode`` up (its cell's world was lost): its results not learned from yet
+        are dropped and counted; the number."""
+        lost = [r for r in self.pending if r.episode == episode]
+        self.pending = [r for r in self.pending if r.episode != episode]
+        self.dropped += len(lost)
+        if self.episode == episode:
+            self.episode, self.received = None, 0
+        return len(lost)
+
     def add_frame(self, stamp: Stamp, rgb: np.ndarray) -> None:
         """A colour frame; only the newest ``frames_kept`` are kept."""
         self.frames[stamp] = rgb
