@@ -1,5 +1,6 @@
-"""Stopping the graph: the recorder on SIGTERM/SIGINT (and what `pickcell bag repair`
-recovers after a SIGKILL), `pickcell up` on Ctrl-C."""
+"""Stopping the graph and losing nodes: the recorder on SIGTERM/SIGINT (and what `pickcell bag
+repair` recovers after a SIGKILL), `pickcell up` on Ctrl-C, and runs (`up`, `record-expert`,
+`train dql`) that go on through the SIGKILL of each cell node."""
 
 from __future__ import annotations
 
