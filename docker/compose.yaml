@@ -14,19 +14,19 @@ x-node: &node
 services:
   executor:
     <<: *node
-    command: ["ros2", "run", "pickcell", "executor", "--ros-args", "-r", "__ns:=/cell_0", "--params-file", "/ws/src/params/executor.yaml"]
+    command: ["ros2", "run", "pickcell", "executor", "--ros-args", "-r", "__ns:=/cell_0", "-r", "/clock:=clock", "--params-file", "/ws/src/params/executor.yaml"]
   camera:
     <<: *node
-    command: ["ros2", "run", "pickcell", "camera", "--ros-args", "-r", "__ns:=/cell_0", "--params-file", "/ws/src/params/camera.yaml"]
+    command: ["ros2", "run", "pickcell", "camera", "--ros-args", "-r", "__ns:=/cell_0", "-r", "/clock:=clock", "--params-file", "/ws/src/params/camera.yaml"]
   reward:
     <<: *node
-    command: ["ros2", "run", "pickcell", "reward", "--ros-args", "-r", "__ns:=/cell_0", "--params-file", "/ws/src/params/reward.yaml"]
+    command: ["ros2", "run", "pickcell", "reward", "--ros-args", "-r", "__ns:=/cell_0", "-r", "/clock:=clock", "--params-file", "/ws/src/params/reward.yaml"]
   expert:
     <<: *node
-    command: ["ros2", "run", "pickcell", "expert", "--ros-args", "-r", "__ns:=/cell_0", "--params-file", "/ws/src/params/expert.yaml"]
+    command: ["ros2", "run", "pickcell", "expert", "--ros-args", "-r", "__ns:=/cell_0", "-r", "/clock:=clock", "--params-file", "/ws/src/params/expert.yaml"]
   policy:  # the learned actor instead of the expert: docker-compose --profile learned up (and stop expert)
     <<: *node
     profiles: ["learned"]
     volumes: ["${PICKCELL_CHECKPOINTS:-../runs}:/ws/runs:ro"]
-    command: ["ros2", "run", "pickcell", "policy", "--ros-args", "-r", "__ns:=/cell_0", "--params-file", "/ws/src/params/policy.yaml",
+    command: ["ros2", "run", "pickcell", "policy", "--ros-args", "-r", "__ns:=/cell_0", "-r", "/clock:=clock", "--params-file", "/ws/src/params/policy.yaml",
               "-p", "checkpoint:=/ws/runs/${PICKCELL_CHECKPOINT:-bc/step_00001000.safetensors}"]

@@ -425,17 +425,19 @@ def test_record_expert_writes_one_complete_bag_per_episode(tmp_path):
 
 @pytest.mark.slow
 def test_a_record_all_bag_has_the_viewer_topics_and_a_tf_tree_that_matches_pybullet(tmp_path):
-    """robot_description, tf_static, tf and joint_states in the bag with the publishers' QoS;
-    read with the mcap reader: the tree connects base_link to the camera's optical frame and
-    to the suction cup, whose pose from tf matches PyBullet's for the recorded joints within
-    1 mm at each pick."""
+    """robot_description, tf_static, tf, joint_states and the cell's clock in the bag with the
+    publishers' QoS; read with the mcap reader: the tree connects base_link to the camera's
+    optical frame and to the suction cup, whose pose from tf matches PyBullet's for the recorded
+    joints within 1 mm at each pick. Recorded with --sim-time: every stamp and message time is
+    the cell's simulated clock, frames and results stamped apart, and the episode is the
+    in-process one."""
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
 
     from pickcell_core.sim.frames import CAMERA_FRAME, compose
     from pickcell_core.sim.world import World
 
-    args = ["record-expert", "--episodes", "1", "--record-all", "--seed", "40", "--out", str(tmp_path / "bags")]
+    args = ["record-expert", "--episodes", "1", "--record-all", "--sim-time", "--seed", "40", "--out", str(tmp_path / "bags")]
     proc = subprocess.run(
         [str(BIN / "pickcell"), *args, "--log-dir", str(tmp_path / "logs")],
         capture_output=True,
@@ -455,6 +457,16 @@ def test_a_record_all_bag_has_the_viewer_topics_and_a_tf_tree_that_matches_pybul
         for _, channel, message, decoded in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
             messages.setdefault(channel.topic.removeprefix(f"{NS}/"), []).append((message.log_time, decoded))
     assert '<robot name="kr70">' in messages["robot_description"][0][1].data
+    clock_ns = [m.clock.sec * 10**9 + m.clock.nanosec for _, m in messages["clock"]]
+    assert clock_ns == sorted(clock_ns) and 0 < clock_ns[-1] < 10**14  # simulated: hours at most, not the wall clock's 1.8e18 ns
+    for topic in ("camera/color/image_raw", "pick_result"):
+        stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for _, m in messages[topic]]
+        assert stamps == sorted(set(stamps)) and stamps[-1] <= clock_ns[-1], topic  # one stamp per world state
+    assert max(t for ts in messages.values() for t, _ in ts) < 10**14  # the recorder's times too
+    cell = PickingCell()
+    local = run_episode(cell, "expert", 40, "side")
+    cell.close()
+    assert [(m.row, m.col) for _, m in messages["pick_result"]] == [tuple(a["pixel"]) for a in local["per_attempt"]]
 
     def transforms(msg) -> list:
         return [

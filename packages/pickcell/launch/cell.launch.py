@@ -3,8 +3,9 @@
 Starts executor, camera, reward and the actor in namespace `namespace`, each with its
 parameter file from share/pickcell/params (override with params_dir:=...). The actor is
 the scripted expert (actor:=expert) or the learned Q-map policy (actor:=policy
-checkpoint:=PATH). failure:=discard|keep sets the executor's failure rule. In the venv,
-`pickcell up` does the same with its own process handling.
+checkpoint:=PATH). failure:=discard|keep sets the executor's failure rule. Each node's /clock
+is the cell's simulated clock (the executor's `clock`); use_sim_time:=true puts every node on
+it. In the venv, `pickcell up` does the same with its own process handling.
 """
 
 import os
@@ -15,18 +16,21 @@ from launch.actions import DeclareLaunchArgument
 from launch.conditions import IfCondition
 from launch.substitutions import EqualsSubstitution, LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
+from launch_ros.parameter_descriptions import ParameterValue
 
 from pickcell.cell_nodes import ACTORS, CELL_NODES  # one of the actors runs, chosen by actor:=
 
 
 def _node(name: str, params_dir: LaunchConfiguration, namespace: LaunchConfiguration, **kwargs) -> Node:
-    parameters = [PathJoinSubstitution([params_dir, f"{name}.yaml"]), *kwargs.pop("overrides", [])]
+    sim_time = {"use_sim_time": ParameterValue(LaunchConfiguration("use_sim_time"), value_type=bool)}
+    parameters = [PathJoinSubstitution([params_dir, f"{name}.yaml"]), *kwargs.pop("overrides", []), sim_time]
     return Node(
         package="pickcell",
         executable=name,
         name=name,
         namespace=namespace,
         parameters=parameters,
+        remappings=[("/clock", "clock")],  # the cell's own clock: /<namespace>/clock
         output="screen",
         respawn=True,  # a node that dies is started again (as `pickcell up --restarts` does)
         respawn_delay=1.0,
@@ -56,6 +60,7 @@ def generate_launch_description() -> LaunchDescription:
             DeclareLaunchArgument("params_dir", default_value=default_params, description="Folder of <node>.yaml files"),
             DeclareLaunchArgument("actor", default_value="expert", choices=list(ACTORS), description="The cell's actor"),
             DeclareLaunchArgument("checkpoint", default_value="", description="actor:=policy: the .safetensors checkpoint"),
+            DeclareLaunchArgument("use_sim_time", default_value="false", description="Every node on the cell's simulated clock"),
             DeclareLaunchArgument(
                 "failure", default_value="discard", choices=["discard", "keep"], description="What a failed attempt does (executor)"
             ),

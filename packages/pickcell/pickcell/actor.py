@@ -26,6 +26,7 @@ from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image
 from std_srvs.srv import Trigger
 
+from pickcell import runtime
 from pickcell.conversions import camera_intrinsics, check_stamp, parcel_poses, received_image
 from pickcell.params import Param, declare_all
 from pickcell.qos import LATCHED, LATCHED_LAST
@@ -69,7 +70,7 @@ class ActorNode(Node):
         self.capture_client = self.create_client(Trigger, "capture_frame")
         self.in_flight = 0  # goals on their way or running
         self.last_progress_s = 0.0  # when the episode began, a goal ended or a frame was asked for (monotonic)
-        self.create_timer(0.25, self.on_timer)
+        runtime.steady_timer(self, 0.25, self.on_timer)
 
     def choose(self, stamp: tuple[int, int], parts: dict) -> tuple[int, int] | None:
         """The pick pixel (row, col) for a complete frame, or None to send nothing."""

@@ -2,10 +2,11 @@
 
 It keeps a visual copy of the executor's world (a PyBullet world that is never
 stepped). ``camera/render_scene`` (sent by the executor whenever the arm is out of the
-camera's view) puts the copy into the executor's state and renders it; ``camera/capture``
-renders the latest state again under a new stamp (to look at: the executor picks only on
-the frames it asks for, and an actor asks it, through ``capture_frame``). Each frame
-publishes, with one stamp: colour and depth (32FC1, metres; sensor-data QoS) and their
+camera's view) puts the copy into the executor's state and renders it, stamped with the
+time the request gives (the executor's clock: simulated time under use_sim_time);
+``camera/capture`` renders the latest state again under a later stamp (to look at: the
+executor picks only on the frames it asks for, and an actor asks it, through
+``capture_frame``). Each frame publishes, with one stamp: colour and depth (32FC1, metres; sensor-data QoS) and their
 camera_info, and for the scripted expert (simulation only) the segmentation and the true
 parcel poses. Ids are the executor's body ids. The camera owns the cell's image size
 (``obs_size``): its camera_info, published at start-up too and latched, is where the
@@ -14,8 +15,10 @@ executor and the actors read size and intrinsics from.
 
 from __future__ import annotations
 
+from builtin_interfaces.msg import Time
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from rclpy.time import Time as RosTime
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
@@ -46,6 +49,7 @@ class CameraNode(Node):
         self.world = World()  # the visual copy, never stepped
         self.camera = Camera(self.world.client_id, p["obs_size"], p["render_path"])
         self.episode: int | None = None
+        self.last_stamp = Time()  # of the last frame published
         self.color_pub = self.create_publisher(Image, "camera/color/image_raw", qos_profile_sensor_data)
         self.color_info_pub = self.create_publisher(CameraInfo, "camera/color/camera_info", LATCHED_LAST)
         self.depth_pub = self.create_publisher(Image, "camera/depth/image_raw", qos_profile_sensor_data)
@@ -78,16 +82,19 @@ class CameraNode(Node):
         except ValueError as err:
             response.success, response.message = False, str(err)
             return response
-        response.stamp = self.publish_frame()
+        given = request.stamp.sec > 0 or request.stamp.nanosec > 0
+        response.stamp = self.publish_frame(request.stamp if given else self.get_clock().now().to_msg())
         response.success, response.message = True, f"{response.stamp.sec}.{response.stamp.nanosec:09d}"
         return response
 
     def on_capture(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        """Render the latest state again, under a new stamp."""
+        """Render the latest state again, under a stamp later than the last frame's (the
+        camera's clock, or 1 ns after the last frame if the clock has not moved on)."""
         if self.episode is None:
             response.success, response.message = False, "no scene yet: the executor has not reset an episode"
             return response
-        stamp = self.publish_frame()
+        now_ns = self.get_clock().now().nanoseconds
+        stamp = self.publish_frame(RosTime(nanoseconds=max(now_ns, RosTime.from_msg(self.last_stamp).nanoseconds + 1)).to_msg())
         response.success, response.message = True, f"{stamp.sec}.{stamp.nanosec:09d}"
         return response
 
@@ -97,10 +104,11 @@ class CameraNode(Node):
         self.color_info_pub.publish(info)
         self.depth_info_pub.publish(info)
 
-    def publish_frame(self):
-        """Render and publish colour, depth, camera_info, segmentation and poses; the stamp."""
+    def publish_frame(self, stamp: Time) -> Time:
+        """Render and publish colour, depth, camera_info, segmentation and poses, stamped ``stamp``; the stamp."""
         frame = self.camera.capture()
-        header = Header(stamp=self.get_clock().now().to_msg(), frame_id=self.frame_id)
+        header = Header(stamp=stamp, frame_id=self.frame_id)
+        self.last_stamp = stamp
         self.publish_info(header)
         self.color_pub.publish(image_msg(frame.rgb, "rgb8", header))
         self.depth_pub.publish(image_msg(frame.depth_m, "32FC1", header))

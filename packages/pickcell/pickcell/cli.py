@@ -12,6 +12,9 @@ from pickcell.choices import Actor, Failure, Mode, Policy, RenderPath
 from pickcell.cli_support import DomainId, Restarts
 from pickcell.learning_cli import evaluate, train_app
 
+SimTime = Annotated[
+    bool, typer.Option("--sim-time", help="Every cell node on its cell's simulated clock (use_sim_time; stamps in simulated time).")
+]
 FAILURE_HELP = "What a failed attempt does: discard (takes the last-generated parcel away, as the paper's code) or keep."
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="pickcell: learning sequential picking from pixels.")
 app.add_typer(train_app, name="train")
@@ -86,6 +89,7 @@ def up(
     mode: Annotated[Mode, typer.Option(help="side: side picks only; side_top: top picks below z = 0.5 m.")] = Mode.side,
     failure: Annotated[Failure, typer.Option(help=FAILURE_HELP)] = Failure.discard,
     record: Annotated[Path | None, typer.Option(help="Record each cell's episodes as rosbag2 (MCAP) folders here.")] = None,
+    sim_time: SimTime = False,
     domain_id: DomainId = None,
     restarts: Restarts = 3,
     log_dir: Annotated[Path, typer.Option(help="Where each node's output goes.")] = Path("runs/up"),
@@ -101,7 +105,9 @@ def up(
     node_args = {"executor": ["-p", f"failure:={failure.value}"]}
     if checkpoint is not None:
         node_args["policy"] = ["-p", f"checkpoint:={checkpoint.resolve()}"]
-    graph = processes.Graph(actor=policy.node, node_args=node_args, record_dir=record, **_graph_args(cells, domain_id, log_dir, restarts))
+    graph = processes.Graph(
+        actor=policy.node, node_args=node_args, record_dir=record, sim_time=sim_time, **_graph_args(cells, domain_id, log_dir, restarts)
+    )
 
     def report(s: dict) -> None:
         if as_json:
@@ -122,8 +128,10 @@ def record_expert(
     failure: Annotated[Failure, typer.Option(help=FAILURE_HELP)] = Failure.discard,
     obs_size: Annotated[int, typer.Option(min=16, max=1024, help="Observation side, px (a multiple of 8 to train on).")] = 160,
     record_all: Annotated[
-        bool, typer.Option("--record-all", help="Also record joint_states, tf, tf_static, robot_description (for Foxglove, RViz).")
+        bool,
+        typer.Option("--record-all", help="Also record joint_states, tf, tf_static, robot_description, clock (for Foxglove, RViz)."),
     ] = False,
+    sim_time: SimTime = False,
     domain_id: DomainId = None,
     restarts: Restarts = 3,
     log_dir: Annotated[Path, typer.Option(help="Where each node's output goes.")] = Path("runs/record-expert"),
@@ -141,6 +149,7 @@ def record_expert(
         actor="expert",
         record_dir=out,
         record_topics=[*RECORDED_TOPICS, *VIEWER_TOPICS] if record_all else None,
+        sim_time=sim_time,
         node_args={"camera": size, "executor": ["-p", f"failure:={failure.value}"]},
         **_graph_args(1, domain_id, log_dir, restarts),
     )

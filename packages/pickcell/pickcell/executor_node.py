@@ -15,6 +15,14 @@ world moves (30 Hz: every 8 physics steps; 0: at each waypoint), ``tf_static`` (
 frame) and ``robot_description`` (the URDF) latched, every ``pick_result``, and ``episode``
 start/end events, and has the camera render the world (sent in the request) whenever the
 arm is out of its view.
+
+The world's simulated clock goes out on ``clock`` (the cell's own: /cell_i/clock; the graph
+remaps each cell node's /clock to it) at the state rate while the world moves (at least once
+a simulated second) and at every change: physics steps of C.TIME_STEP_S, plus one step for
+each reset and attempt (a change that takes no physics step, such as a discarded parcel,
+must not share a stamp with the frame before it). With ``use_sim_time:=true`` every stamp
+the executor sends (frames included, through the render request) is that clock's; else the
+wall clock's.
 """
 
 from __future__ import annotations
@@ -30,7 +38,9 @@ from rclpy.action import ActionServer, GoalResponse
 from rclpy.executors import ExternalShutdownException, ShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
+from rclpy.time import Time as RosTime
 from rclpy.wait_for_message import wait_for_message
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import ColorRGBA, Header, String
 from std_srvs.srv import Trigger
@@ -39,7 +49,7 @@ from tf2_msgs.msg import TFMessage
 from pickcell import runtime
 from pickcell.conversions import OUTCOME_CODES, camera_intrinsics, pose_msg, received_image, tf_message
 from pickcell.params import Param, ParameterError, declare_all
-from pickcell.qos import LATCHED, LATCHED_LAST, REQUESTS, RESULTS
+from pickcell.qos import CLOCK, LATCHED, LATCHED_LAST, REQUESTS, RESULTS
 from pickcell_core.sim import constants as C
 from pickcell_core.sim.camera import Deprojector, Intrinsics
 from pickcell_core.sim.cell import PickingCell
@@ -65,6 +75,7 @@ PARAMS = (
     ),
 )
 RESULT_TIMEOUT_S = 30  # a finished goal's result stays this long for a client to fetch
+STATE_DEPTH = 1000  # joint_states and tf messages a publisher keeps for a slow reader
 DEPTH_FRAMES_KEPT = 4  # the newest depth frames received, by stamp: the rendered one is among them
 
 
@@ -83,22 +94,29 @@ class ExecutorNode(Node):
         self.lock = threading.Lock()  # one reset or pick at a time
         self.frame_arrived = threading.Condition()
         self.depth_frames: dict[tuple[int, int], np.ndarray] = {}  # stamp -> robot-frame points
+        self.use_sim_time = bool(self.get_parameter("use_sim_time").value)
+        self.steps_before = 0  # physics steps of the episodes before this one
+        self.changes = 0  # resets and attempts: one clock step each
+        self.clock_pub = self.create_publisher(Clock, "clock", CLOCK)
+        self.publish_clock()
         self.rendered = threading.Event()  # the camera has answered the last render request (none yet)
         self.rendered.set()
         self.render_requests = 0  # render requests sent
         self.first_valid_stamp: Time | None = None  # the frame rendered after the last change: the one to pick on
-        self.joint_pub = self.create_publisher(JointState, "joint_states", 100)  # as tf: bursts while physics outruns real time
-        self.tf_pub = self.create_publisher(TFMessage, "tf", 100)
+        # joint_states and tf come in bursts while physics outruns real time (an attempt: up to
+        # ~400 at 30 Hz of simulated time within a fraction of a second): kept deep for the recorder
+        self.joint_pub = self.create_publisher(JointState, "joint_states", STATE_DEPTH)
+        self.tf_pub = self.create_publisher(TFMessage, "tf", STATE_DEPTH)
         self.tf_static_pub = self.create_publisher(TFMessage, "tf_static", LATCHED_LAST)
         self.description_pub = self.create_publisher(String, "robot_description", LATCHED_LAST)
         self.description_pub.publish(String(data=Path(urdf_path()).read_text()))
         self.arm_tree = ArmTree.of(self.cell.world.robot_id, self.cell.world.client_id)
         _, fixed = self.arm_tree.transforms(self.cell.world.robot_id, self.cell.world.client_id)
-        self.tf_static_pub.publish(tf_message([*fixed, camera_transform()], self.get_clock().now().to_msg()))
+        self.tf_static_pub.publish(tf_message([*fixed, camera_transform()], self.now()))
         self.state_rate_hz = p["state_rate_hz"]
-        if self.state_rate_hz > 0:
-            self.cell.world.observer = self.publish_joints
-            self.cell.world.observe_every = max(1, round(1.0 / (self.state_rate_hz * C.TIME_STEP_S)))
+        self.cell.world.observer = self.on_physics
+        rate_hz = self.state_rate_hz if self.state_rate_hz > 0 else 1.0  # the clock goes out at least once a simulated second
+        self.cell.world.observe_every = max(1, round(1.0 / (rate_hz * C.TIME_STEP_S)))
         self.result_pub = self.create_publisher(PickResult, "pick_result", RESULTS)
         self.episode_pub = self.create_publisher(EpisodeEvent, "episode", LATCHED)
         self.reset_srv = self.create_service(ResetScene, "reset_scene", self.on_reset, qos_profile=REQUESTS)
@@ -148,7 +166,7 @@ class ExecutorNode(Node):
     def on_depth(self, msg: Image) -> None:
         """Keep the newest depth frames as robot-frame points, by stamp (the first one of a stamp)."""
         try:
-            depth = received_image(msg, "32FC1", self.obs_size, self.get_clock().now().nanoseconds)
+            depth = received_image(msg, "32FC1", self.obs_size, RosTime.from_msg(self.now()).nanoseconds)
         except ValueError as err:
             self.get_logger().error(f"dropped a depth image: {err}")
             return
@@ -168,6 +186,8 @@ class ExecutorNode(Node):
             return response
         with self.lock:
             self.rendered.wait(timeout=self.capture_timeout_s)  # the last episode's last frame goes out before this one starts
+            self.steps_before += self.cell.world.sim_steps
+            self.changes += 1
             self.cell.reset(request.seed, mode, capture=False, failure=self.failure)
             self.episode_counter += 1
             self.publish_episode(EpisodeEvent.STARTED)  # before the first frame, so recorders catch it
@@ -217,6 +237,7 @@ class ExecutorNode(Node):
             # actor acts on the last frame: the trainer still takes it as the last s').
             last = may_be_last_attempt(len(self.cell.episode.attempts), len(self.cell.world.parcels))
             xyz = self.depth_frames[stamp_key(goal.frame_stamp)]
+            self.changes += 1
             attempt = self.cell.pick((int(goal.row), int(goal.col)), feedback, xyz, None if last else self.capture)
             self.publish_joints()
             self.result_pub.publish(self.result_msg(attempt, goal.frame_stamp))
@@ -273,7 +294,9 @@ class ExecutorNode(Node):
             self.get_logger().error("camera/render_scene is not available: no new frame")
             return
         world = self.cell.world
+        self.publish_clock()  # before the frame of this moment
         request = RenderScene.Request(episode=self.episode_counter, joint_positions=[float(q) for q in world.joint_positions()])
+        request.stamp = self.now()
         for body in world.parcels:
             request.ids.append(body)
             request.poses.append(pose_msg(*world.parcel_quat(body)))
@@ -296,11 +319,29 @@ class ExecutorNode(Node):
         self.first_valid_stamp = answer.stamp
         self.rendered.set()
 
+    def sim_time(self) -> Time:
+        """The world's simulated clock now (see the module's docstring)."""
+        steps = self.steps_before + self.cell.world.sim_steps + self.changes
+        return RosTime(nanoseconds=round(steps * C.TIME_STEP_S * 1e9)).to_msg()
+
+    def now(self) -> Time:
+        """The stamp of what the executor sends: simulated time under use_sim_time, else wall time."""
+        return self.sim_time() if self.use_sim_time else self.get_clock().now().to_msg()
+
+    def publish_clock(self) -> None:
+        self.clock_pub.publish(Clock(clock=self.sim_time()))
+
+    def on_physics(self) -> None:
+        """Every observe_every physics steps: the clock, and the arm's state at state_rate_hz."""
+        self.publish_clock()
+        if self.state_rate_hz > 0:
+            self.publish_joints()
+
     def publish_joints(self) -> None:
         """The arm now: sensor_msgs/JointState (positions, velocities) and its links on tf,
         with one stamp."""
         world = self.cell.world
-        stamp = self.get_clock().now().to_msg()
+        stamp = self.now()
         msg = JointState(header=Header(stamp=stamp), name=list(ARM_JOINTS))
         msg.position = [float(q) for q in world.joint_positions()]
         msg.velocity = [float(v) for v in world.joint_velocities()]
@@ -311,7 +352,7 @@ class ExecutorNode(Node):
     def publish_episode(self, event: int) -> None:
         """Latched episode start/end event."""
         ep = self.cell.episode
-        header = Header(stamp=self.get_clock().now().to_msg(), frame_id="base_link")
+        header = Header(stamp=self.now(), frame_id="base_link")
         msg = EpisodeEvent(header=header, event=event, episode=self.episode_counter, seed=ep.seed, mode=ep.mode)
         msg.attempts, msg.picked = len(ep.attempts), ep.picked
         self.episode_pub.publish(msg)
@@ -320,7 +361,7 @@ class ExecutorNode(Node):
         """The PickResult message of an attempt chosen on the frame of ``frame_stamp``."""
         r, ep = attempt.result, self.cell.episode
         return PickResult(
-            header=Header(stamp=self.get_clock().now().to_msg(), frame_id="base_link"),
+            header=Header(stamp=self.now(), frame_id="base_link"),
             episode=self.episode_counter,
             step=len(ep.attempts) - 1,
             seed=ep.seed,

@@ -123,6 +123,7 @@ class Graph:
     processes: list[NodeProcess] = field(default_factory=list)
     restarts: int = 0  # a cell node that dies is started again up to this many times (0: a death ends the run)
     restarted: list[NodeProcess] = field(default_factory=list)  # started again since the driver last took them
+    sim_time: bool = False  # every cell node runs on its cell's simulated clock (use_sim_time)
 
     def __post_init__(self) -> None:
         if self.actor not in ACTORS:
@@ -143,12 +144,13 @@ class Graph:
 
     def spawn(self, cell: int | None, name: str, args: list[str], console: bool = False, restarts: int = 0) -> NodeProcess:
         """Start one node process in /cell_<cell> (None: the root namespace) with its
-        parameter file; its output goes to a log file (appended to after a restart), its
-        stderr to ours if ``console``."""
+        parameter file, /clock remapped to the cell's clock (its executor's); its output goes
+        to a log file (appended to after a restart), its stderr to ours if ``console``."""
         exe = Path(sys.executable).with_name(name)
         params = params_dir() / f"{name}.yaml"
         namespace = "/" if cell is None else f"/cell_{cell}"
-        cmd = [str(exe), "--ros-args", "-r", f"__ns:={namespace}", "--params-file", str(params), *args, *self.node_args.get(name, [])]
+        cmd = [str(exe), "--ros-args", "-r", f"__ns:={namespace}", "-r", "/clock:=clock", "--params-file", str(params)]
+        cmd += [*args, *self.node_args.get(name, []), *(["-p", "use_sim_time:=true"] if self.sim_time and cell is not None else [])]
         log_path = self.log_dir / (f"{name}.log" if cell is None else f"cell_{cell}_{name}.log")
         self.log_dir.mkdir(parents=True, exist_ok=True)
         log = log_path.open("a" if restarts else "w")

@@ -14,3 +14,6 @@ RESULTS = QoSProfile(depth=100)
 # Requests of a service (and of an action's goal/result services): a burst of 100 waits
 # for its answers instead of the default queue of 10 dropping the rest unanswered.
 REQUESTS = QoSProfile(depth=100)
+# The simulated clock (/cell_i/clock): reliable, so that no tick is lost; rclpy's and
+# rclcpp's best-effort clock subscriptions are compatible.
+CLOCK = QoSProfile(depth=10)

@@ -10,7 +10,9 @@ recorder was stopped: a node of the cell died) is marked incomplete (``_incomple
 name, ``custom_data``). A latched topic's last message (tf_static, robot_description,
 camera_info) opens every bag, as a subscriber joining then would get it. Stops cleanly on
 SIGINT/SIGTERM. A recorder started during an episode (after its predecessor died) records
-from the next episode on: episode events stamped before its start are the topic's history.
+from the next episode on: episode events sent before its start (by their DDS source time,
+wall clock whatever the stamps' clock) are the topic's history. Under use_sim_time a bag's
+message times are the cell's simulated clock (as `ros2 bag record --use-sim-time`).
 ``repair_bags`` rebuilds what a killed recorder left (`pickcell bag repair`, and a
 supervisor before it starts the recorder again).
 """
@@ -18,6 +20,7 @@ supervisor before it starts the recorder again).
 from __future__ import annotations
 
 import struct
+import time
 from pathlib import Path
 
 from ament_index_python.packages import get_package_share_directory
@@ -35,13 +38,14 @@ from pickcell_interfaces.msg import EpisodeEvent, PickResult
 
 RECORDED_TOPICS = ("camera/color/image_raw", "camera/color/camera_info", "pick_result", "episode")  # the default
 # --record-all: also what a viewer (Foxglove, RViz) needs to show the arm moving and the image placed
-VIEWER_TOPICS = ("joint_states", "tf", "tf_static", "robot_description")
+VIEWER_TOPICS = ("joint_states", "tf", "tf_static", "robot_description", "clock")
 PARAMS = (
     Param("output_dir", "", "Folder for the episode bags (required); each episode gets a new sub-folder"),
     Param("topics", list(RECORDED_TOPICS), "Topics to record, relative to the node's namespace"),
     Param("close_delay_s", 1.0, "After an episode ends, wait this long for its last messages, s", 0.0, 60.0),
 )
 PENDING_NS = 2_000_000_000
+SUBSCRIPTION_DEPTH = 1000  # a burst of an attempt's joint_states and tf (physics outruns real time) waits for the writer
 
 
 class RecorderNode(Node):
@@ -64,10 +68,10 @@ class RecorderNode(Node):
         self.bag_episode = 0  # the episode id of the open bag
         self.ended = False  # the episode of the open bag ended
         self.latched: dict[str, bytes] = {}  # the last message of each latched topic: every bag starts with it
-        self.started_ns = self.get_clock().now().nanoseconds  # events stamped before: history, not recorded
+        self.started_ns = time.time_ns()  # events sent before (DDS source time): history, not recorded
         self.create_subscription(EpisodeEvent, "episode", self.on_episode, LATCHED)
         self.create_subscription(PickResult, "pick_result", self.on_pick_result, RESULTS)
-        self.create_timer(0.2, self.subscribe_new_topics)
+        runtime.steady_timer(self, 0.2, self.subscribe_new_topics)
 
     def subscribe_new_topics(self) -> None:
         """Subscribe to the wanted topics whose publishers have appeared since the last
@@ -84,7 +88,7 @@ class RecorderNode(Node):
             best_effort = any(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for i in publishers)
             latched = all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in publishers) and publishers
             qos = QoSProfile(
-                depth=100,
+                depth=SUBSCRIPTION_DEPTH,
                 reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
                 durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
             )
@@ -108,8 +112,8 @@ class RecorderNode(Node):
         msgtype, qos = self.subscribed[topic]
         self.bag.write(topic, msgtype, stamp_ns, raw, qos)
 
-    def on_episode(self, msg: EpisodeEvent) -> None:
-        if Time.from_msg(msg.header.stamp).nanoseconds < self.started_ns:
+    def on_episode(self, msg: EpisodeEvent, info: dict) -> None:
+        if info["source_timestamp"] < self.started_ns:
             if msg.event == EpisodeEvent.STARTED:
                 self.get_logger().info(f"episode {msg.episode} (seed {msg.seed}) started before this recorder: not recorded")
             return
@@ -143,7 +147,7 @@ class RecorderNode(Node):
         """Close the open bag after close_delay_s, if it is that episode's (once)."""
         if self.bag is not None and episode == self.bag_episode and not self.ended:
             self.ended = True
-            self.close_timer = self.create_timer(self.close_delay_s, self.close_bag)
+            self.close_timer = runtime.steady_timer(self, self.close_delay_s, self.close_bag)
 
     def close_bag(self) -> None:
         """Finish the bag in progress, if any (marked incomplete if its episode did not end)."""

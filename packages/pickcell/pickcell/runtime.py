@@ -6,12 +6,21 @@ import sys
 from collections.abc import Callable
 
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import Executor, ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
+from rclpy.timer import Timer
 
 from pickcell.params import ParameterError
 
 EXIT_BAD_PARAMETERS = 2
+
+
+def steady_timer(node: Node, period_s: float, callback: Callable[[], None]) -> Timer:
+    """A timer on the steady clock, for a node's house-keeping (polling the graph, timeouts):
+    under use_sim_time the node's clock is the cell's simulated one, which stands still while
+    the world does."""
+    return node.create_timer(period_s, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
 
 def run(make_node: Callable[[], Node], threads: int = 1, spin: Callable[[Node, Executor], None] | None = None) -> None:

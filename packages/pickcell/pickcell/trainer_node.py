@@ -159,7 +159,7 @@ class TrainerNode(Node):
         device = resolve_device(p["device"])
         if p["algorithm"] == "bc":
             self.weights_pub = self.create_publisher(String, "policy/weights", LATCHED)
-            self.create_timer(0.0, self.run_bc)
+            runtime.steady_timer(self, 0.0, self.run_bc)
             self.bc_device = device
             return
         try:
@@ -191,7 +191,7 @@ class TrainerNode(Node):
         self.bar = tqdm(total=p["steps"], initial=self.learner.step, unit="step", desc=p["algorithm"])
         self.publish_weights()
         self.turn = 0  # the cell whose transition goes first next time (see ``spin``)
-        self.create_timer(0.05, self.drive)
+        runtime.steady_timer(self, 0.05, self.drive)
 
     def meta(self) -> dict:
         """What the checkpoints carry besides the learner's state."""
