@@ -14,10 +14,10 @@ x-node: &node
 services:
   executor:
     <<: *node
-    command: ["ros2", "run", "pickcell", "executor", "--ros-args", "-r", "__ns:=/cell_0", "-r", "/clock:=clock", "--params-file", "/ws/src/params/executor.yaml"]
+    command: ["ros2", "run", "pickcell", "executor", "--ros-args", "-r", "__ns:=/cell_0", "-r", "/clock:=clock", "--params-file", "/ws/src/params/executor.yaml", "-p", "frame_prefix:=cell_0/"]
   camera:
     <<: *node
-    command: ["ros2", "run", "pickcell", "camera", "--ros-args", "-r", "__ns:=/cell_0", "-r", "/clock:=clock", "--params-file", "/ws/src/params/camera.yaml"]
+    command: ["ros2", "run", "pickcell", "camera", "--ros-args", "-r", "__ns:=/cell_0", "-r", "/clock:=clock", "--params-file", "/ws/src/params/camera.yaml", "-p", "frame_prefix:=cell_0/"]
   reward:
     <<: *node
     command: ["ros2", "run", "pickcell", "reward", "--ros-args", "-r", "__ns:=/cell_0", "-r", "/clock:=clock", "--params-file", "/ws/src/params/reward.yaml"]
@@ -28,5 +28,5 @@ services:
     <<: *node
     profiles: ["learned"]
     volumes: ["${PICKCELL_CHECKPOINTS:-../runs}:/ws/runs:ro"]
-    command: ["ros2", "run", "pickcell", "policy", "--ros-args", "-r", "__ns:=/cell_0", "-r", "/clock:=clock", "--params-file", "/ws/src/params/policy.yaml",
+    command: ["ros2", "run", "pickcell", "policy", "--ros-args", "-r", "__ns:=/cell_0", "-r", "/clock:=clock", "--params-file", "/ws/src/params/policy.yaml", "-p", "frame_prefix:=cell_0/",
               "-p", "checkpoint:=/ws/runs/${PICKCELL_CHECKPOINT:-bc/step_00001000.safetensors}"]

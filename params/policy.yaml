@@ -9,3 +9,4 @@
     torch_threads: 1                        # torch intra-op threads (inference of one frame at a time beside the other nodes; 0: every core)
     device: cpu                             # auto | cpu | cuda
     frame_id: camera_color_optical_frame    # of the Q-map image
+    frame_prefix: ""                        # prefix of every frame id sent (pickcell up and the launch file give cell_i/)

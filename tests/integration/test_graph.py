@@ -427,8 +427,8 @@ def test_record_expert_writes_one_complete_bag_per_episode(tmp_path):
 def test_a_record_all_bag_has_the_viewer_topics_and_a_tf_tree_that_matches_pybullet(tmp_path):
     """robot_description, tf_static, tf, joint_states and the cell's clock in the bag with the
     publishers' QoS; read with the mcap reader: the tree connects base_link to the camera's
-    optical frame and to the suction cup, whose pose from tf matches PyBullet's for the recorded
-    joints within 1 mm at each pick. Recorded with --sim-time: every stamp and message time is
+    optical frame and to the suction cup (frames prefixed cell_0/), whose pose from tf matches
+    PyBullet's for the recorded joints within 1 mm at each pick. Recorded with --sim-time: every stamp and message time is
     the cell's simulated clock, frames and results stamped apart, and the episode is the
     in-process one."""
     from mcap.reader import make_reader
@@ -457,6 +457,8 @@ def test_a_record_all_bag_has_the_viewer_topics_and_a_tf_tree_that_matches_pybul
         for _, channel, message, decoded in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
             messages.setdefault(channel.topic.removeprefix(f"{NS}/"), []).append((message.log_time, decoded))
     assert '<robot name="kr70">' in messages["robot_description"][0][1].data
+    assert {m.header.frame_id for _, m in messages["camera/color/image_raw"]} == {f"cell_0/{CAMERA_FRAME}"}
+    assert {m.header.frame_id for topic in ("pick_result", "joint_states") for _, m in messages[topic]} <= {"cell_0/base_link", ""}
     clock_ns = [m.clock.sec * 10**9 + m.clock.nanosec for _, m in messages["clock"]]
     assert clock_ns == sorted(clock_ns) and 0 < clock_ns[-1] < 10**14  # simulated: hours at most, not the wall clock's 1.8e18 ns
     for topic in ("camera/color/image_raw", "pick_result"):
@@ -468,11 +470,12 @@ def test_a_record_all_bag_has_the_viewer_topics_and_a_tf_tree_that_matches_pybul
     cell.close()
     assert [(m.row, m.col) for _, m in messages["pick_result"]] == [tuple(a["pixel"]) for a in local["per_attempt"]]
 
-    def transforms(msg) -> list:
+    def transforms(msg) -> list:  # (parent, child, ...) with the cell's frame prefix checked and taken off
+        assert all(t.header.frame_id.startswith("cell_0/") and t.child_frame_id.startswith("cell_0/") for t in msg.transforms)
         return [
             (
-                t.header.frame_id,
-                t.child_frame_id,
+                t.header.frame_id.removeprefix("cell_0/"),
+                t.child_frame_id.removeprefix("cell_0/"),
                 (t.transform.translation.x, t.transform.translation.y, t.transform.translation.z),
                 (t.transform.rotation.x, t.transform.rotation.y, t.transform.rotation.z, t.transform.rotation.w),
             )

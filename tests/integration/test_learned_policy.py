@@ -125,7 +125,7 @@ def test_policy_node_publishes_its_q_map_and_takes_new_weights_without_a_restart
         spin_until(probe, lambda: future.done() and len(heat) >= 1, graph=g)
         q_map = heat[0]
         assert (q_map.height, q_map.width, q_map.encoding) == (160, 160, "rgb8")
-        assert q_map.header.frame_id == "camera_color_optical_frame"
+        assert q_map.header.frame_id == "cell_0/camera_color_optical_frame"  # the cell's frame prefix
         assert np.frombuffer(bytes(q_map.data), np.uint8).std() > 0  # a map, not a blank image
         log = g.find(0, "policy").log_path
         for path in bad:

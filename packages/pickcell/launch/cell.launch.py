@@ -5,7 +5,8 @@ parameter file from share/pickcell/params (override with params_dir:=...). The a
 the scripted expert (actor:=expert) or the learned Q-map policy (actor:=policy
 checkpoint:=PATH). failure:=discard|keep sets the executor's failure rule. Each node's /clock
 is the cell's simulated clock (the executor's `clock`); use_sim_time:=true puts every node on
-it. In the venv, `pickcell up` does the same with its own process handling.
+it. Frame ids are prefixed with the namespace (cell_0/base_link ...). In the venv,
+`pickcell up` does the same with its own process handling.
 """
 
 import os
@@ -18,12 +19,14 @@ from launch.substitutions import EqualsSubstitution, LaunchConfiguration, PathJo
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
 
-from pickcell.cell_nodes import ACTORS, CELL_NODES  # one of the actors runs, chosen by actor:=
+from pickcell.cell_nodes import ACTORS, CELL_NODES, FRAMED_NODES  # one of the actors runs, chosen by actor:=
 
 
 def _node(name: str, params_dir: LaunchConfiguration, namespace: LaunchConfiguration, **kwargs) -> Node:
-    sim_time = {"use_sim_time": ParameterValue(LaunchConfiguration("use_sim_time"), value_type=bool)}
-    parameters = [PathJoinSubstitution([params_dir, f"{name}.yaml"]), *kwargs.pop("overrides", []), sim_time]
+    common = {"use_sim_time": ParameterValue(LaunchConfiguration("use_sim_time"), value_type=bool)}
+    if name in FRAMED_NODES:  # the cell's frames are its own on a shared /tf: <namespace>/base_link ...
+        common["frame_prefix"] = [namespace, "/"]
+    parameters = [PathJoinSubstitution([params_dir, f"{name}.yaml"]), *kwargs.pop("overrides", []), common]
     return Node(
         package="pickcell",
         executable=name,

@@ -25,9 +25,10 @@ from std_srvs.srv import Trigger
 
 from pickcell import runtime
 from pickcell.conversions import MAX_SIZE_PX, MIN_SIZE_PX, camera_info_msg, image_msg, pose_msg
-from pickcell.params import Param, declare_all
+from pickcell.params import FRAME_PREFIX, Param, declare_all
 from pickcell.qos import LATCHED_LAST
 from pickcell_core.sim.camera import RENDER_PATHS, Camera
+from pickcell_core.sim.frames import BASE_FRAME, CAMERA_FRAME
 from pickcell_core.sim.world import World
 from pickcell_interfaces.msg import ParcelPoses
 from pickcell_interfaces.srv import RenderScene
@@ -35,7 +36,8 @@ from pickcell_interfaces.srv import RenderScene
 PARAMS = (
     Param("obs_size", 160, "Side of the square observation, pixels", MIN_SIZE_PX, MAX_SIZE_PX),
     Param("render_path", "fast", "fast: render the crop only; full: render 720x1280, crop, resize", choices=RENDER_PATHS),
-    Param("frame_id", "camera_color_optical_frame", "Frame of the images (REP 103 optical frame)"),
+    Param("frame_id", CAMERA_FRAME, "Frame of the images (REP 103 optical frame), after frame_prefix"),
+    FRAME_PREFIX,
 )
 
 
@@ -45,7 +47,7 @@ class CameraNode(Node):
     def __init__(self) -> None:
         super().__init__("camera")
         p = declare_all(self, PARAMS)
-        self.frame_id = p["frame_id"]
+        self.frame_id, self.base_frame = p["frame_prefix"] + p["frame_id"], p["frame_prefix"] + BASE_FRAME
         self.world = World()  # the visual copy, never stepped
         self.camera = Camera(self.world.client_id, p["obs_size"], p["render_path"])
         self.episode: int | None = None
@@ -113,7 +115,7 @@ class CameraNode(Node):
         self.color_pub.publish(image_msg(frame.rgb, "rgb8", header))
         self.depth_pub.publish(image_msg(frame.depth_m, "32FC1", header))
         self.segmentation_pub.publish(image_msg(frame.segmentation, "32SC1", header))
-        poses = ParcelPoses(header=Header(stamp=header.stamp, frame_id="base_link"))
+        poses = ParcelPoses(header=Header(stamp=header.stamp, frame_id=self.base_frame))
         for body in self.world.parcels:
             poses.ids.append(body)
             poses.poses.append(pose_msg(*self.world.parcel_quat(body)))

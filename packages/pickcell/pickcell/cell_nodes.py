@@ -5,3 +5,4 @@ CELL_NODES = ("executor", "camera", "reward")  # in every cell's namespace
 ACTORS = ("expert", "policy")  # one of them per cell: the scripted expert or the learned policy
 RECORDER = "recorder"  # per cell, when its episodes are recorded
 GRAPH_NODES = ("trainer", "discriminator")  # once per graph (root namespace), while training
+FRAMED_NODES = ("executor", "camera", "policy")  # they send frame ids: a cell's are prefixed cell_i/ (parameter frame_prefix)

@@ -120,11 +120,12 @@ def camera_intrinsics(msg: CameraInfo) -> Intrinsics:
     return Intrinsics(fx, fy, cx, cy, size, size)
 
 
-def tf_message(transforms: list[Transform], stamp: Time) -> TFMessage:
-    """tf2_msgs/TFMessage of (parent, child, translation_m, quaternion_xyzw) transforms."""
+def tf_message(transforms: list[Transform], stamp: Time, prefix: str = "") -> TFMessage:
+    """tf2_msgs/TFMessage of (parent, child, translation_m, quaternion_xyzw) transforms, the
+    frame ids prefixed with ``prefix``."""
     msg = TFMessage()
     for parent, child, (x, y, z), (qx, qy, qz, qw) in transforms:
-        t = TransformStamped(header=Header(stamp=stamp, frame_id=parent), child_frame_id=child)
+        t = TransformStamped(header=Header(stamp=stamp, frame_id=prefix + parent), child_frame_id=prefix + child)
         t.transform.translation = Vector3(x=float(x), y=float(y), z=float(z))
         t.transform.rotation = Quaternion(x=float(qx), y=float(qy), z=float(qz), w=float(qw))
         msg.transforms.append(t)

@@ -48,12 +48,12 @@ from tf2_msgs.msg import TFMessage
 
 from pickcell import runtime
 from pickcell.conversions import OUTCOME_CODES, camera_intrinsics, pose_msg, received_image, tf_message
-from pickcell.params import Param, ParameterError, declare_all
+from pickcell.params import FRAME_PREFIX, Param, ParameterError, declare_all
 from pickcell.qos import CLOCK, LATCHED, LATCHED_LAST, REQUESTS, RESULTS
 from pickcell_core.sim import constants as C
 from pickcell_core.sim.camera import Deprojector, Intrinsics
 from pickcell_core.sim.cell import PickingCell
-from pickcell_core.sim.frames import ArmTree, camera_transform
+from pickcell_core.sim.frames import BASE_FRAME, ArmTree, camera_transform
 from pickcell_core.sim.kinematics import ARM_JOINTS, urdf_path
 from pickcell_core.task import DEFAULT_FAILURE, FAILURE_RULES, may_be_last_attempt, validate_mode
 from pickcell_interfaces.action import ExecutePick
@@ -73,6 +73,7 @@ PARAMS = (
     Param(
         "failure", DEFAULT_FAILURE, "What a failed attempt does: discard (the last-generated parcel goes) or keep", choices=FAILURE_RULES
     ),
+    FRAME_PREFIX,
 )
 RESULT_TIMEOUT_S = 30  # a finished goal's result stays this long for a client to fetch
 STATE_DEPTH = 1000  # joint_states and tf messages a publisher keeps for a slow reader
@@ -85,7 +86,7 @@ class ExecutorNode(Node):
     def __init__(self) -> None:
         super().__init__("executor")
         p = declare_all(self, PARAMS)
-        self.capture_timeout_s, self.failure = p["capture_timeout_s"], p["failure"]
+        self.capture_timeout_s, self.failure, self.prefix = p["capture_timeout_s"], p["failure"], p["frame_prefix"]
         intrinsics = self.camera_intrinsics(p["camera_wait_s"])
         self.obs_size = intrinsics.width_px
         self.cell = PickingCell(self.obs_size, "fast")
@@ -112,7 +113,7 @@ class ExecutorNode(Node):
         self.description_pub.publish(String(data=Path(urdf_path()).read_text()))
         self.arm_tree = ArmTree.of(self.cell.world.robot_id, self.cell.world.client_id)
         _, fixed = self.arm_tree.transforms(self.cell.world.robot_id, self.cell.world.client_id)
-        self.tf_static_pub.publish(tf_message([*fixed, camera_transform()], self.now()))
+        self.tf_static_pub.publish(tf_message([*fixed, camera_transform()], self.now(), self.prefix))
         self.state_rate_hz = p["state_rate_hz"]
         self.cell.world.observer = self.on_physics
         rate_hz = self.state_rate_hz if self.state_rate_hz > 0 else 1.0  # the clock goes out at least once a simulated second
@@ -347,12 +348,12 @@ class ExecutorNode(Node):
         msg.velocity = [float(v) for v in world.joint_velocities()]
         self.joint_pub.publish(msg)
         moving, _ = self.arm_tree.transforms(world.robot_id, world.client_id)
-        self.tf_pub.publish(tf_message(moving, stamp))
+        self.tf_pub.publish(tf_message(moving, stamp, self.prefix))
 
     def publish_episode(self, event: int) -> None:
         """Latched episode start/end event."""
         ep = self.cell.episode
-        header = Header(stamp=self.now(), frame_id="base_link")
+        header = Header(stamp=self.now(), frame_id=self.prefix + BASE_FRAME)
         msg = EpisodeEvent(header=header, event=event, episode=self.episode_counter, seed=ep.seed, mode=ep.mode)
         msg.attempts, msg.picked = len(ep.attempts), ep.picked
         self.episode_pub.publish(msg)
@@ -361,7 +362,7 @@ class ExecutorNode(Node):
         """The PickResult message of an attempt chosen on the frame of ``frame_stamp``."""
         r, ep = attempt.result, self.cell.episode
         return PickResult(
-            header=Header(stamp=self.now(), frame_id="base_link"),
+            header=Header(stamp=self.now(), frame_id=self.prefix + BASE_FRAME),
             episode=self.episode_counter,
             step=len(ep.attempts) - 1,
             seed=ep.seed,

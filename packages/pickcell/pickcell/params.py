@@ -87,6 +87,9 @@ def load_checkpoint_param(node: Node, path: str, load: Callable[[Path], T], sour
 WEIGHTS_DIR = Param(
     "weights_dir", "", "Only checkpoints under this folder are loaded from the weights topic (empty: the start-up checkpoint's folder)"
 )
+# Cells side by side on one /tf: each cell's frames are <prefix><frame> (the graph gives cell_i/),
+# as robot_state_publisher's frame_prefix.
+FRAME_PREFIX = Param("frame_prefix", "", "Prefix of every frame id this node sends (e.g. cell_0/; empty: none)")
 MAX_PATH_CHARS = 4096  # PATH_MAX on Linux
 
 

@@ -21,11 +21,20 @@ from std_msgs.msg import Header, String
 from pickcell import runtime
 from pickcell.actor import ActorNode
 from pickcell.conversions import image_msg
-from pickcell.params import WEIGHTS_DIR, Param, ParameterError, check_weights_path, load_checkpoint_param, weights_folder
+from pickcell.params import (
+    FRAME_PREFIX,
+    WEIGHTS_DIR,
+    Param,
+    ParameterError,
+    check_weights_path,
+    load_checkpoint_param,
+    weights_folder,
+)
 from pickcell.qos import LATCHED
 from pickcell_core.learning.device import DEVICES, resolve_device, set_threads
 from pickcell_core.learning.policy import QMapPolicy, choose_pixel
 from pickcell_core.sim.camera import Intrinsics
+from pickcell_core.sim.frames import CAMERA_FRAME
 
 PARAMS = (
     Param("checkpoint", "", "Path of the bc/dql/ursfo .safetensors checkpoint to act with"),
@@ -41,7 +50,8 @@ PARAMS = (
         256,
     ),
     Param("device", "cpu", "Where the network runs (auto: CUDA when present)", choices=DEVICES),
-    Param("frame_id", "camera_color_optical_frame", "Frame of the Q-map image (the observation's)"),
+    Param("frame_id", CAMERA_FRAME, "Frame of the Q-map image (the observation's), after frame_prefix"),
+    FRAME_PREFIX,
 )
 
 
@@ -107,7 +117,7 @@ class PolicyNode(ActorNode):
 
     def choose(self, stamp: tuple[int, int], parts: dict) -> tuple[int, int]:
         q = self.policy.q_values(parts["rgb"])
-        header = Header(frame_id=self.params["frame_id"])
+        header = Header(frame_id=self.params["frame_prefix"] + self.params["frame_id"])
         header.stamp.sec, header.stamp.nanosec = stamp
         self.q_map_pub.publish(image_msg(heat_image(q), "rgb8", header))
         return choose_pixel(q, self.epsilon, self.temperature, self.rng)

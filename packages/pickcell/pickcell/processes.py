@@ -18,7 +18,7 @@ from pathlib import Path
 
 import rclpy
 
-from pickcell.cell_nodes import ACTORS, CELL_NODES, RECORDER
+from pickcell.cell_nodes import ACTORS, CELL_NODES, FRAMED_NODES, RECORDER
 
 STOP_GRACE_S = 5.0
 # Discovery on localhost answers within this: a participant announces itself every 3 s, and
@@ -144,13 +144,17 @@ class Graph:
 
     def spawn(self, cell: int | None, name: str, args: list[str], console: bool = False, restarts: int = 0) -> NodeProcess:
         """Start one node process in /cell_<cell> (None: the root namespace) with its
-        parameter file, /clock remapped to the cell's clock (its executor's); its output goes
+        parameter file, /clock remapped to the cell's clock (its executor's), a cell's frames
+        prefixed cell_<cell>/ (FRAMED_NODES); its output goes
         to a log file (appended to after a restart), its stderr to ours if ``console``."""
         exe = Path(sys.executable).with_name(name)
         params = params_dir() / f"{name}.yaml"
         namespace = "/" if cell is None else f"/cell_{cell}"
         cmd = [str(exe), "--ros-args", "-r", f"__ns:={namespace}", "-r", "/clock:=clock", "--params-file", str(params)]
-        cmd += [*args, *self.node_args.get(name, []), *(["-p", "use_sim_time:=true"] if self.sim_time and cell is not None else [])]
+        if cell is not None:  # the cell's frames are its own on a shared /tf; its nodes on its clock, if asked
+            cmd += ["-p", f"frame_prefix:=cell_{cell}/"] if name in FRAMED_NODES else []
+            cmd += ["-p", "use_sim_time:=true"] if self.sim_time else []
+        cmd += [*args, *self.node_args.get(name, [])]
         log_path = self.log_dir / (f"{name}.log" if cell is None else f"cell_{cell}_{name}.log")
         self.log_dir.mkdir(parents=True, exist_ok=True)
         log = log_path.open("a" if restarts else "w")
