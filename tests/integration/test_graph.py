@@ -123,14 +123,23 @@ def test_expert_episode_through_the_graph_matches_in_process_and_is_recorded(gra
 
 
 def latest_frame_stamp(probe) -> Time:
+    """The stamp of a frame the executor has the camera render now (asked again until one
+    arrives: the depth topic is best effort)."""
     got = []
     sub = probe.create_subscription(Image, f"{NS}/camera/depth/image_raw", got.append, qos_profile_sensor_data)
     from std_srvs.srv import Trigger
 
     client = probe.create_client(Trigger, f"{NS}/capture_frame")
-    spin_until(probe, client.service_is_ready)
-    future = client.call_async(Trigger.Request())
-    spin_until(probe, lambda: future.done() and got)
+    spin_until(probe, lambda: client.service_is_ready() and sub.get_publisher_count() >= 1)
+    for _ in range(12):  # a minute at most
+        future = client.call_async(Trigger.Request())
+        spin_until(probe, future.done)
+        assert future.result().success, future.result().message
+        waited_until = time.monotonic() + 5.0
+        spin_until(probe, lambda t=waited_until: bool(got) or time.monotonic() > t)
+        if got:
+            break
+    assert got, "no frame after 12 capture requests"
     probe.destroy_subscription(sub)
     return got[-1].header.stamp
 
