@@ -39,6 +39,7 @@
     checkpoint_every: 10000                 # Steps between checkpoints
     keep_checkpoints: 0                     # Checkpoints kept in out_dir, the newest (0: every one)
     stall_timeout_s: 30.0                   # A playing cell that shows nothing for this long starts its episode over, s
+    weights_transport: path                 # how weights reach the policy nodes: path (a file on this host) or data (over DDS)
     sync_every: 50                          # Steps between weight announcements to the policy (and discriminator) nodes
     torch_threads: 0                        # torch intra-op threads of the learner (0: every core; cells overlap its updates)
     share_cores: true                       # dql/ursfo: the learner takes one torch thread fewer for each cell that is playing

@@ -14,6 +14,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Transition.msg"
   "msg/EpisodeEvent.msg"
   "msg/ParcelPoses.msg"
+  "msg/Weights.msg"
   "srv/ResetScene.srv"
   "srv/RenderScene.srv"
   "srv/ComputeReward.srv"

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 import rclpy
 import torch
+from builtin_interfaces.msg import Time
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from rosbags.rosbag2 import Reader
@@ -19,7 +20,8 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import String
 
 from pickcell import discriminator_node, policy_node, processes, trainer_node
-from pickcell.qos import LATCHED
+from pickcell.qos import LATCHED, WEIGHTS_DATA
+from pickcell.weights import weights_messages
 from pickcell_core.data.bags import BagWriter, pickcell_typestore
 from pickcell_core.data.demos import COLOR_TOPIC, demonstrations, episode_bags, expert_observations, expert_pairs
 from pickcell_core.episode import run_episode
@@ -27,6 +29,7 @@ from pickcell_core.learning.evaluate import EVAL_FIRST_SEED
 from pickcell_core.learning.replay import ReplayBuffer
 from pickcell_core.learning.ursfo import URSfO, URSfOConfig
 from pickcell_core.sim.cell import PickingCell
+from pickcell_interfaces.msg import Weights
 from pickcell_interfaces.srv import ResetScene
 
 from .conftest import BIN, check_parameter_sets, free_domain_id, spin_until
@@ -139,6 +142,26 @@ def test_policy_node_publishes_its_q_map_and_takes_new_weights_without_a_restart
         acted = len(heat)
         future = reset.call_async(ResetScene.Request(seed=EVAL_FIRST_SEED + 9, mode="side"))
         spin_until(probe, lambda: future.done() and len(heat) > acted, graph=g)  # still acting, on the new weights
+
+        # weights as data over DDS: a wrong hash, a truncated content and a malformed chunk are refused
+        data = probe.create_publisher(Weights, f"{NS}/policy/weights_data", WEIGHTS_DATA)
+        spin_until(probe, lambda: data.get_subscription_count() >= 1, graph=g)
+        wrong, cut, odd = (weights_messages(start, 50, Time()) for _ in range(3))
+        for m in wrong:
+            m.sha256 = "f" * 64
+        cut[-1].data = bytes(cut[-1].data)[: len(cut[-1].data) // 2]
+        odd[0].chunks = 0
+        for m in (*wrong, *cut, odd[0]):
+            data.publish(m)
+        spin_until(probe, lambda: log.read_text().count("kept the current weights: policy/weights_data") >= 3, graph=g)
+        assert "loaded weights of step 50" not in log.read_text()
+        acted = len(heat)
+        future = reset.call_async(ResetScene.Request(seed=EVAL_FIRST_SEED + 10, mode="side"))
+        spin_until(probe, lambda: future.done() and len(heat) > acted, graph=g)  # acting, on the step-100 weights
+        for m in weights_messages(start, 50, Time()):  # the step-50 weights, whole
+            data.publish(m)
+        spin_until(probe, lambda: "loaded weights of step 50 from policy/weights_data" in log.read_text(), graph=g)
+        g.check()
         assert {p.name for p in policy_node.PARAMS} <= check_parameter_sets(probe, f"{NS}/policy", {"epsilon", "temperature", "seed"})
     finally:
         g.stop()

@@ -185,12 +185,12 @@ def test_training_survives_the_kill_of_each_cell_node_and_learns_each_episode_on
     nothing from the cell, drops what it had not learned of the episode and starts it over with
     its seed), then of the policy, the camera and the reward node in the episode started over:
     each is started again, the run ends at its last step, and every episode it logged is a
-    whole one, each seed once and in order."""
+    whole one, each seed once and in order. The weights go to the policy as data over DDS."""
     domain = free_domain_id() + 27
     out = tmp_path / "run"
     cmd = [str(BIN / "pickcell"), "train", "dql", "--steps", "168", "--obs-size", "64", "--width", "0.25", "--batch", "4"]
     cmd += ["--seed-steps", "42", "--checkpoint-every", "84", "--out", str(out), "--log-dir", str(tmp_path / "logs")]
-    cmd += ["--domain-id", str(domain)]
+    cmd += ["--domain-id", str(domain), "--weights-transport", "data"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     lines: list[str] = []
     reader = threading.Thread(target=lambda: lines.extend(proc.stderr), daemon=True)
@@ -226,6 +226,8 @@ def test_training_survives_the_kill_of_each_cell_node_and_learns_each_episode_on
     for victim in ("executor", "policy", "camera", "reward"):
         assert f"restarted {victim} of /cell_0" in err
     assert "its episode is lost" in err
+    policy_log = (tmp_path / "logs" / "cell_0_policy.log").read_text()
+    assert "from policy/weights_data" in policy_log and "kept the current weights" not in policy_log  # the weights as data
     rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
     seeds = [r["seed"] for r in rows if r["kind"] == "episode"]
     assert len(seeds) >= 3 and seeds == list(range(len(seeds))), seeds

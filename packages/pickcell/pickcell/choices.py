@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import enum
 
+from pickcell.weights import TRANSPORTS
 from pickcell_core.learning.presets import CRITICS, EXPLORATIONS, LOSSES, PRESETS
 from pickcell_core.task import FAILURE_RULES
 
@@ -53,3 +54,4 @@ Preset = _choices("Preset", tuple(PRESETS), "Named learner configurations (pickc
 Critic = _choices("Critic", CRITICS, "Q-learning critics.")
 Exploration = _choices("Exploration", EXPLORATIONS, "How a training pick is chosen from the Q map.")
 Loss = _choices("Loss", LOSSES, "TD loss.")
+WeightsTransport = _choices("WeightsTransport", TRANSPORTS, "How the trainer sends weights to the policy nodes (pickcell.weights).")

@@ -18,7 +18,7 @@ from typing import Annotated
 
 import typer
 
-from pickcell.choices import Critic, Exploration, Failure, Loss, Mode, Preset
+from pickcell.choices import Critic, Exploration, Failure, Loss, Mode, Preset, WeightsTransport
 from pickcell.cli_support import DomainId, Restarts
 
 train_app = typer.Typer(no_args_is_help=True, help="Train a pick policy: bc, dql or ursfo.")
@@ -177,6 +177,9 @@ def _rl_command(algorithm: str):
         cells: Annotated[int, typer.Option(min=1, max=16, help="Graph runs: cells to learn from.")] = 1,
         domain_id: DomainId = None,
         restarts: Restarts = 3,
+        weights_transport: Annotated[
+            WeightsTransport, typer.Option(help="Graph runs: how the policy nodes get the weights: path (a file here) or data (over DDS).")
+        ] = WeightsTransport.path,
         log_dir: LogDir = Path("runs/train-logs"),
     ) -> None:
         from pickcell_core.learning.dql import DQLConfig
@@ -216,7 +219,7 @@ def _rl_command(algorithm: str):
             params = options | {"algorithm": algorithm, "steps": steps, "out_dir": out.resolve(), "checkpoint_every": checkpoint_every}
             params["keep_checkpoints"] = keep_checkpoints
             params |= {"mode": mode.value, "failure": failure.value, "obs_size": size, "first_seed": first_seed, "device": device}
-            params["cells"] = cells
+            params |= {"cells": cells, "weights_transport": weights_transport.value}
             if expert_obs is not None:
                 params["expert_obs"] = expert_obs.resolve()
             _through_graph(algorithm, params, out, cells, size, log_dir, domain_id, failure.value, restarts)

@@ -30,11 +30,14 @@ from pickcell.params import (
     load_checkpoint_param,
     weights_folder,
 )
-from pickcell.qos import LATCHED
+from pickcell.qos import LATCHED, WEIGHTS_DATA
+from pickcell.weights import WeightsAssembler
+from pickcell_core.learning import checkpoint
 from pickcell_core.learning.device import DEVICES, resolve_device, set_threads
 from pickcell_core.learning.policy import QMapPolicy, choose_pixel
 from pickcell_core.sim.camera import Intrinsics
 from pickcell_core.sim.frames import CAMERA_FRAME
+from pickcell_interfaces.msg import Weights
 
 PARAMS = (
     Param("checkpoint", "", "Path of the bc/dql/ursfo .safetensors checkpoint to act with"),
@@ -76,13 +79,19 @@ class PolicyNode(ActorNode):
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.q_map_pub = self.create_publisher(Image, "policy/q_map", qos_profile_sensor_data)
         self.create_subscription(String, "policy/weights", self.on_weights, LATCHED)
+        self.assembler = WeightsAssembler()
+        self.create_subscription(Weights, "policy/weights_data", self.on_weights_data, WEIGHTS_DATA)
 
     def load(self, path: str, source: str = "parameter 'checkpoint'") -> QMapPolicy:
         """The policy of a checkpoint; ParameterError naming the problem."""
         policy = load_checkpoint_param(self, path, source=source, load=lambda p: QMapPolicy.from_checkpoint(p, self.device))
+        return self.fitting(policy, path)
+
+    def fitting(self, policy: QMapPolicy, source: str) -> QMapPolicy:
+        """``policy`` if it was trained on the camera's image size; else ParameterError."""
         size = self.intrinsics.width_px if self.intrinsics is not None else None
         if size is not None and int(policy.meta.get("obs_size", size)) != size:
-            raise ParameterError(f"checkpoint {path} was trained on {policy.meta['obs_size']} px frames, the camera's are {size} px")
+            raise ParameterError(f"checkpoint {source} was trained on {policy.meta['obs_size']} px frames, the camera's are {size} px")
         return policy
 
     def use_camera(self, intrinsics: Intrinsics) -> str:
@@ -114,6 +123,20 @@ class PolicyNode(ActorNode):
             self.get_logger().error(f"kept the current weights: {err}")
             return
         self.get_logger().info(f"loaded weights of step {self.policy.meta.get('step')} from {msg.data}")
+
+    def on_weights_data(self, msg: Weights) -> None:
+        """A chunk of weights sent over DDS: loaded once its content is whole and its hash matches."""
+        source = f"policy/weights_data (step {msg.step})"
+        try:
+            whole = self.assembler.add(msg)
+            if whole is None:
+                return
+            tensors, meta = checkpoint.load_bytes(whole[0], whole[1], source, self.device)
+            self.policy = self.fitting(QMapPolicy.from_state(tensors, meta, self.device, source), source)
+        except ValueError as err:  # (a ParameterError and the checkpoint's read and mismatch errors are ValueErrors)
+            self.get_logger().error(f"kept the current weights: {source}: {err}")
+            return
+        self.get_logger().info(f"loaded weights of step {self.policy.meta.get('step')} from {source}")
 
     def choose(self, stamp: tuple[int, int], parts: dict) -> tuple[int, int]:
         q = self.policy.q_values(parts["rgb"])

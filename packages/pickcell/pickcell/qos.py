@@ -17,3 +17,7 @@ REQUESTS = QoSProfile(depth=100)
 # The simulated clock (/cell_i/clock): reliable, so that no tick is lost; rclpy's and
 # rclcpp's best-effort clock subscriptions are compatible.
 CLOCK = QoSProfile(depth=10)
+# Weights sent as data (policy/weights_data): reliable and latched. A receiver queues up to
+# pickcell.weights.MAX_CHUNKS chunks; the sender keeps the chunks of its newest content only
+# (its depth is their number), for a late joiner.
+WEIGHTS_DATA = QoSProfile(depth=256, durability=DurabilityPolicy.TRANSIENT_LOCAL)

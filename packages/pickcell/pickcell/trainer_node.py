@@ -36,7 +36,7 @@ from rclpy.executors import Executor, ShutdownException, TimeoutException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header, String
 from tqdm import tqdm
@@ -45,6 +45,7 @@ from pickcell import runtime
 from pickcell.conversions import MAX_SIZE_PX, MIN_SIZE_PX, OUTCOME_NAMES, image_msg, received_image
 from pickcell.params import Param, ParameterError, declare_all
 from pickcell.qos import LATCHED, LATCHED_LAST, RESULTS
+from pickcell.weights import TRANSPORTS, weights_messages
 from pickcell_core.learning import checkpoint
 from pickcell_core.learning.device import DEVICES, resolve_device, seed_everything, set_threads
 from pickcell_core.learning.evaluate import EVAL_FIRST_SEED
@@ -54,7 +55,7 @@ from pickcell_core.learning.train import RLRun, make_rl_learner
 from pickcell_core.learning.transitions import FRAMES_KEPT, CellTransitions, PickRecord, Transition
 from pickcell_core.sim import constants as C
 from pickcell_core.task import FAILURE_RULES
-from pickcell_interfaces.msg import EpisodeEvent, PickResult
+from pickcell_interfaces.msg import EpisodeEvent, PickResult, Weights
 from pickcell_interfaces.srv import ComputeReward, ResetScene
 
 ALGORITHMS = ("bc", "dql", "ursfo")
@@ -101,6 +102,7 @@ PARAMS = (
     Param("checkpoint_every", 10_000, "Steps between checkpoints", 1, 10**9),
     Param("keep_checkpoints", 0, "Checkpoints kept in out_dir, the newest (0: every one)", 0, 10**6),
     Param("stall_timeout_s", 30.0, "A playing cell that shows nothing for this long starts its episode over, s", 1.0, 3600.0),
+    Param("weights_transport", "path", "How weights reach the policy nodes: path (a file here) or data (over DDS)", choices=TRANSPORTS),
     Param("sync_every", 50, "Steps between weight announcements to the policy (and discriminator) nodes", 1, 10**9),
     Param("torch_threads", 0, "Torch intra-op threads of the learner (0: every core)", 0, 256),
     Param("share_cores", True, "dql/ursfo: the learner takes one torch thread fewer for each cell that is playing"),
@@ -184,6 +186,7 @@ class TrainerNode(Node):
             self.reward_params.append(AsyncParameterClient(self, f"{ns}/reward"))
             self.weights_pubs.append(self.create_publisher(String, f"{ns}/policy/weights", LATCHED))
         self.disc_weights_pub = self.create_publisher(String, "/discriminator/weights", LATCHED)
+        self.weights_data_pubs: list = []  # (weights_transport data) made at the first announcement: their depth is its chunks
         self.sent_epsilon = self.sent_lambda2 = None
         self.wrong_cameras: set[int] = set()  # cells whose camera_info is not of obs_size
         self.dropped = 0
@@ -209,8 +212,18 @@ class TrainerNode(Node):
         schedules go out again next (to nodes started again since)."""
         self.sent_epsilon = self.sent_lambda2 = None
         path = checkpoint.save(self.out_dir / "actor", *self._actor_state())
-        for pub in self.weights_pubs:
-            pub.publish(String(data=str(path.resolve())))
+        if self.p["weights_transport"] == "data":  # the tensors themselves, for cells on other hosts
+            messages = weights_messages(path, self.learner.step, self.get_clock().now().to_msg())
+            if not self.weights_data_pubs:  # keeping the chunks of the newest content only
+                qos = QoSProfile(depth=len(messages), durability=DurabilityPolicy.TRANSIENT_LOCAL)
+                topics = [f"/cell_{c}/policy/weights_data" for c in range(len(self.cells))]
+                self.weights_data_pubs = [self.create_publisher(Weights, topic, qos) for topic in topics]
+            for pub in self.weights_data_pubs:
+                for msg in messages:
+                    pub.publish(msg)
+        else:
+            for pub in self.weights_pubs:
+                pub.publish(String(data=str(path.resolve())))
         if self.p["algorithm"] == "ursfo":
             self.disc_weights_pub.publish(String(data=str(path.resolve())))
 

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import torch
 from safetensors import SafetensorError
+from safetensors.torch import load as load_tensors
 from safetensors.torch import load_file, save_file
 
 SUFFIX = ".safetensors"
@@ -72,6 +73,18 @@ def load(path: Path, device: str | torch.device = "cpu") -> tuple[dict[str, torc
     if not isinstance(meta, dict):
         raise CheckpointReadError(f"checkpoint {path}: its metadata {meta_path.name} is not a JSON object")
     return tensors, meta
+
+
+def load_bytes(data: bytes, meta_json: str, source: str, device: str | torch.device = "cpu") -> tuple[dict[str, torch.Tensor], dict]:
+    """(tensors, metadata) of a checkpoint's content received whole (``source`` names it in
+    errors): .safetensors bytes and the .json text; CheckpointReadError if it cannot be read."""
+    try:
+        tensors, meta = load_tensors(bytes(data)), json.loads(meta_json)
+    except (SafetensorError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise CheckpointReadError(f"checkpoint {source} cannot be read: {err}") from err
+    if not isinstance(meta, dict):
+        raise CheckpointReadError(f"checkpoint {source}: its metadata is not a JSON object")
+    return {k: v.to(device) for k, v in tensors.items()}, meta
 
 
 @contextmanager

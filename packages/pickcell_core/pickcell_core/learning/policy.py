@@ -36,9 +36,13 @@ class QMapPolicy:
     @classmethod
     def from_checkpoint(cls, path: Path, device: torch.device, width: float | None = None) -> QMapPolicy:
         """The policy of a bc/dql/ursfo checkpoint (its ``qnet.`` tensors)."""
-        tensors, meta = checkpoint.load(path, device)
+        return cls.from_state(*checkpoint.load(path, device), device, path, width)
+
+    @classmethod
+    def from_state(cls, tensors: dict, meta: dict, device: torch.device, source: Path | str, width: float | None = None) -> QMapPolicy:
+        """The policy of a checkpoint's tensors and metadata, read from ``source``."""
         nets = []
-        with checkpoint.restoring(path):
+        with checkpoint.restoring(source):
             shape = meta.get("network", {})
             for prefix in ("qnet.", "qnet2."):
                 state = {k[len(prefix) :]: v for k, v in tensors.items() if k.startswith(prefix)}
@@ -48,7 +52,7 @@ class QMapPolicy:
                     net.load_state_dict(state)
                     nets.append(net)
         if not nets:
-            raise checkpoint.CheckpointMismatchError(f"{path} holds no Q network (no qnet. tensors)")
+            raise checkpoint.CheckpointMismatchError(f"{source} holds no Q network (no qnet. tensors)")
         policy = cls(*nets[:1], device, *nets[1:])
         policy.meta = meta
         return policy
