@@ -4,6 +4,7 @@ repair` recovers after a SIGKILL), `pickcell up` on Ctrl-C, and runs (`up`, `rec
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import re
@@ -108,6 +109,23 @@ def _node_pid(domain: int, name: str) -> int | None:
     return None
 
 
+def _kill_after(domain: int, victim: str, after_s: float) -> None:
+    """SIGKILL the node process ``victim`` of ROS domain ``domain`` after ``after_s``."""
+    time.sleep(after_s)
+    pid = _node_pid(domain, victim)
+    assert pid is not None, victim
+    os.kill(pid, signal.SIGKILL)
+
+
+def _wait_while_running(proc: subprocess.Popen, output, condition) -> None:
+    """Wait until ``condition()`` (5 min at most); fail with the end of ``output()`` if ``proc`` exits first."""
+    deadline = time.monotonic() + 300
+    while not condition():
+        assert proc.poll() is None, output()[-3000:]
+        assert time.monotonic() < deadline, "timed out"
+        time.sleep(0.05)
+
+
 def _bags_of(folder: Path, seed: int, closed: bool = False) -> list[Path]:
     """The bag folders of episodes of ``seed`` (with metadata.yaml, if ``closed``)."""
     found = [b for b in folder.glob("episode_*") if re.fullmatch(rf"episode_\d+_seed_{seed}(_.*)?", b.name)]
@@ -126,20 +144,8 @@ def test_a_run_survives_the_kill_of_each_cell_node_losing_at_most_the_interrupte
     cmd = [str(BIN / "pickcell"), command, "--episodes", "3", "--log-dir", str(tmp_path / "logs"), "--domain-id", str(domain)]
     cmd += ["--json", "--record", str(tmp_path / "bags")] if command == "up" else ["--out", str(tmp_path / "bags")]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-
-    def wait_for(condition) -> None:
-        deadline = time.monotonic() + 300
-        while not condition():
-            assert proc.poll() is None, f"{command} exited: {proc.communicate(timeout=60)[1][-3000:]}"
-            assert time.monotonic() < deadline, "timed out"
-            time.sleep(0.05)
-
-    def kill(victim: str, after_s: float) -> None:
-        time.sleep(after_s)
-        pid = _node_pid(domain, victim)
-        assert pid is not None, victim
-        os.kill(pid, signal.SIGKILL)
-
+    wait_for = functools.partial(_wait_while_running, proc, lambda: proc.communicate(timeout=60)[1])
+    kill = functools.partial(_kill_after, domain)
     try:
         wait_for(lambda: _bags_of(bags, 0))
         kill("executor", 4.0)
@@ -195,19 +201,10 @@ def test_training_survives_the_kill_of_each_cell_node_and_learns_each_episode_on
     lines: list[str] = []
     reader = threading.Thread(target=lambda: lines.extend(proc.stderr), daemon=True)
     reader.start()
+    kill = functools.partial(_kill_after, domain)
 
     def wait_for(text: str, times: int = 1) -> None:
-        deadline = time.monotonic() + 300
-        while sum(text in line for line in list(lines)) < times:
-            assert proc.poll() is None, "".join(lines)[-3000:]
-            assert time.monotonic() < deadline, "timed out"
-            time.sleep(0.05)
-
-    def kill(victim: str, after_s: float) -> None:
-        time.sleep(after_s)
-        pid = _node_pid(domain, victim)
-        assert pid is not None, victim
-        os.kill(pid, signal.SIGKILL)
+        _wait_while_running(proc, lambda: "".join(lines), lambda: sum(text in line for line in list(lines)) >= times)
 
     try:
         wait_for("/cell_0: episode 1 started (seed 0)")
