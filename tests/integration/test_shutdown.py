@@ -148,7 +148,7 @@ def test_a_run_survives_the_kill_of_each_cell_node_losing_at_most_the_interrupte
     kill = functools.partial(_kill_after, domain)
     try:
         wait_for(lambda: _bags_of(bags, 0))
-        kill("executor", 4.0)
+        kill("executor", 1.5)  # an expert episode takes ~5 s here: well inside it
         wait_for(lambda: _bags_of(bags, 1))
         kill("expert", 1.0)
         kill("reward", 1.5)
@@ -208,11 +208,11 @@ def test_training_survives_the_kill_of_each_cell_node_and_learns_each_episode_on
 
     try:
         wait_for("/cell_0: episode 1 started (seed 0)")
-        kill("executor", 3.0)
+        kill("executor", 0.5)  # inside the episode whatever the machine (early misses make it ~3 s on a quiet one)
         wait_for("seed 0 starts over")
         wait_for("/cell_0: episode 1 started (seed 0)", times=2)  # by the new executor
         for victim in ("policy", "camera", "reward"):
-            kill(victim, 2.0)
+            kill(victim, 1.0)
         proc.wait(timeout=600)
         reader.join(timeout=10)
     finally:
