@@ -1,7 +1,8 @@
 # Parameters of the policy node (the learned Q-map actor).
 /**/policy:
   ros__parameters:
-    checkpoint: ""                          # path of a bc/dql/ursfo .safetensors checkpoint (required)
+    checkpoint: ""                          # path of a bc/dql/ursfo .safetensors checkpoint (required unless await_weights)
+    await_weights: false                    # true, with no checkpoint: act once weights come on policy/weights_data (pickcell cells)
     weights_dir: ""                         # policy/weights paths must lie here (empty: the checkpoint's folder)
     epsilon: 0.0                            # 0: greedy; the trainer raises it while exploring
     temperature: 0.0                        # > 0: Boltzmann exploration, softmax(Q / temperature); the trainer sets it

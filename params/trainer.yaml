@@ -5,7 +5,8 @@
     algorithm: dql                          # What to learn
     out_dir: runs/trainer                   # Checkpoints, metrics.jsonl, TensorBoard events; a run resumes from here
     steps: 200000                           # Environment steps (dql, ursfo) or updates (bc)
-    cells: 1                                # Cells to learn from: /cell_0 ... /cell_<cells-1>
+    cells: 1                                # cells of this graph to learn from: /cell_0 ... /cell_<cells-1>
+    remote_cells: 0                         # cells of other commands or hosts (pickcell cells, /<host>/cell_k) to wait for; later ones join too
     mode: side                              # Pick mode of the training episodes
     obs_size: 160                           # Side of the observations, px (the camera's)
     first_seed: 0                           # Seed of the first training episode
@@ -39,6 +40,7 @@
     checkpoint_every: 10000                 # Steps between checkpoints
     keep_checkpoints: 0                     # Checkpoints kept in out_dir, the newest (0: every one)
     stall_timeout_s: 30.0                   # A playing cell that shows nothing for this long starts its episode over, s
+    image_transport: raw                    # colour frames from the cells: raw (sensor_msgs/Image) or compressed (PNG, their .../compressed topic)
     weights_transport: path                 # how weights reach the policy nodes: path (a file on this host) or data (over DDS)
     sync_every: 50                          # Steps between weight announcements to the policy (and discriminator) nodes
     torch_threads: 0                        # torch intra-op threads of the learner (0: every core; cells overlap its updates)

@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import math
 
+import cv2
+import numpy as np
 import pytest
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Pose
 from std_msgs.msg import Header
 
-from pickcell.conversions import check_stamp, parcel_poses, pose_msg
+from pickcell.conversions import check_stamp, compressed_array, compressed_msg, parcel_poses, pose_msg
 from pickcell_interfaces.msg import ParcelPoses
 
 NOW_NS = 1_700_000_000 * 10**9
@@ -57,3 +59,33 @@ def test_camera_info_gives_the_image_size_and_intrinsics_or_a_reason():
             setattr(msg, field, value)
         with pytest.raises(ValueError, match=reason):
             camera_intrinsics(msg)
+
+
+def test_png_frames_carry_the_same_pixels_and_anything_else_is_refused_before_decoding():
+    rgb = np.random.default_rng(0).integers(0, 256, (64, 64, 3), dtype=np.uint8)
+    msg = compressed_msg(rgb, Header(frame_id="cam"))
+    assert msg.format == "rgb8; png compressed bgr8" and np.array_equal(compressed_array(msg, 64), rgb)  # lossless
+    with pytest.raises(ValueError, match="at most"):
+        compressed_array(msg, 32)  # more bytes than a 32 px frame can take
+    with pytest.raises(ValueError, match="expected 32x32"):
+        compressed_array(compressed_msg(np.zeros((64, 64, 3), np.uint8), Header()), 32)  # the size in its header, read first
+    bomb = compressed_msg(np.zeros((1024, 1024, 3), np.uint8), Header())  # small on the wire, large when inflated
+    assert len(bomb.data) < 64 * 64 * 3
+    with pytest.raises(ValueError, match="expected 64x64"):
+        compressed_array(bomb, 64)
+    for bad_format in ("jpeg", "rgb8; jpeg compressed bgr8", ""):
+        msg.format = bad_format
+        with pytest.raises(ValueError, match="format"):
+            compressed_array(msg, 64)
+    msg.format = "rgb8; png compressed bgr8"
+    for data in (b"", b"\x89PNG\r\n\x1a\n" + b"\0" * 40, bytes(2 * 64 * 64 * 3 + 5000)):
+        msg.data = data
+        with pytest.raises(ValueError, match="not a PNG"):
+            compressed_array(msg, 64)
+    good = compressed_msg(rgb, Header()).data
+    msg.data = bytes(good[:200])  # a truncated PNG whose header says 64x64
+    with pytest.raises(ValueError, match="does not decode"):
+        compressed_array(msg, 64)
+    _, grey = cv2.imencode(".png", np.zeros((64, 64), np.uint8))
+    msg.data = grey.tobytes()  # one channel: decoded as colour by OpenCV, so accepted as 64x64x3 zeros
+    assert compressed_array(msg, 64).shape == (64, 64, 3)

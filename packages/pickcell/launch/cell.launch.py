@@ -3,7 +3,9 @@
 Starts executor, camera, reward and the actor in namespace `namespace`, each with its
 parameter file from share/pickcell/params (override with params_dir:=...). The actor is
 the scripted expert (actor:=expert) or the learned Q-map policy (actor:=policy
-checkpoint:=PATH). failure:=discard|keep sets the executor's failure rule. Each node's /clock
+checkpoint:=PATH, or await_weights:=true for a cell that serves `pickcell train --remote-cells` on
+another host: its weights come over DDS; use namespace:=<host>/cell_<i> there, unique across
+hosts). failure:=discard|keep sets the executor's failure rule. Each node's /clock
 is the cell's simulated clock (the executor's `clock`); use_sim_time:=true puts every node on
 it. Frame ids are prefixed with the namespace (cell_0/base_link ...). In the venv,
 `pickcell up` does the same with its own process handling.
@@ -54,7 +56,12 @@ def generate_launch_description() -> LaunchDescription:
             params_dir,
             namespace,
             condition=IfCondition(EqualsSubstitution(actor, "policy")),
-            overrides=[{"checkpoint": LaunchConfiguration("checkpoint")}],
+            overrides=[
+                {
+                    "checkpoint": LaunchConfiguration("checkpoint"),
+                    "await_weights": ParameterValue(LaunchConfiguration("await_weights"), value_type=bool),
+                }
+            ],
         )
     )
     return LaunchDescription(
@@ -63,6 +70,9 @@ def generate_launch_description() -> LaunchDescription:
             DeclareLaunchArgument("params_dir", default_value=default_params, description="Folder of <node>.yaml files"),
             DeclareLaunchArgument("actor", default_value="expert", choices=list(ACTORS), description="The cell's actor"),
             DeclareLaunchArgument("checkpoint", default_value="", description="actor:=policy: the .safetensors checkpoint"),
+            DeclareLaunchArgument(
+                "await_weights", default_value="false", description="actor:=policy without a checkpoint: act once weights come over DDS"
+            ),
             DeclareLaunchArgument("use_sim_time", default_value="false", description="Every node on the cell's simulated clock"),
             DeclareLaunchArgument(
                 "failure", default_value="discard", choices=["discard", "keep"], description="What a failed attempt does (executor)"

@@ -1,12 +1,14 @@
 """The episode driver of `pickcell up`, `record-expert` and `train`: over a graph of
 processes (``pickcell.processes``), a driver node resets each cell, collects its pick
 results until the episode ends and summarises it like `pickcell episode`; ``train`` runs
-the trainer node over the cells instead.
+the trainer node over the cells instead, and ``serve`` (`pickcell cells`) keeps cells up for
+a trainer elsewhere.
 """
 
 from __future__ import annotations
 
 import math
+import signal
 import sys
 import time
 from collections.abc import Callable
@@ -222,22 +224,54 @@ def run(
         rclpy.try_shutdown()
 
 
+def training_cell_args(obs_size: int, failure: str, style_reward: bool, compressed: bool = False) -> dict[str, list[str]]:
+    """The node arguments of cells that a trainer learns from: the camera's image size (and
+    PNG frames besides, ``compressed``), the executor's failure rule, the style term from the
+    discriminator (ursfo)."""
+    # A training cell sends its arm's state at each waypoint only: no one views it, and 30 Hz of
+    # joint_states and tf makes an episode's physics ≈ 30 % slower (4.5 -> 5.9 s, measured).
+    camera = ["-p", f"obs_size:={obs_size}", *(["-p", "compressed:=true"] if compressed else [])]
+    args = {"camera": camera, "executor": ["-p", f"failure:={failure}", "-p", "state_rate_hz:=0.0"], "policy": []}
+    if style_reward:
+        args["reward"] = ["-p", "use_discriminator:=true"]
+    return args
+
+
+def serve(graph: Graph, on_ready: Callable[[], None]) -> None:
+    """Start the cells of ``graph`` and keep them up (a dead node is started again while it
+    has restarts left) until Ctrl-C or SIGTERM; then stop them."""
+
+    def interrupt(signum, frame) -> None:
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        graph.start()
+        on_ready()
+        while True:
+            graph.check()
+            time.sleep(0.2)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        graph.stop()
+
+
 def train(graph: Graph, trainer_args: list[str], out_dir: Path, discriminator: bool) -> int:
     """Run the trainer node over ``graph``'s cells: start the trainer, and once it has
     written its first weights (out_dir/actor.safetensors) the discriminator (ursfo) and
     the cells with policy nodes acting on them; wait until the trainer exits; stop all.
-    With no cells (bc), the trainer alone. The trainer's exit code (its progress bar and
+    With no cells (bc, or cells elsewhere only), the trainer (and discriminator) alone. The trainer's exit code (its progress bar and
     errors go to our stderr)."""
     actor = Path(out_dir) / "actor.json"  # written after the weights
     actor.unlink(missing_ok=True)
     try:
         trainer = graph.spawn(None, "trainer", trainer_args, console=True)
-        while graph.cells and not actor.exists():
+        while (graph.cells or discriminator) and not actor.exists():
             if trainer.popen.poll() is not None:
                 return trainer.popen.returncode
             time.sleep(0.1)
         weights = ["-p", f"checkpoint:={actor.with_suffix('.safetensors').resolve()}"]
-        if discriminator and graph.cells:
+        if discriminator:
             graph.spawn(None, "discriminator", weights)
         graph.node_args.setdefault("policy", []).extend(weights)
         if graph.cells:

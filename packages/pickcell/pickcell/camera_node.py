@@ -19,12 +19,12 @@ from builtin_interfaces.msg import Time
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from rclpy.time import Time as RosTime
-from sensor_msgs.msg import CameraInfo, Image
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
 from pickcell import runtime
-from pickcell.conversions import MAX_SIZE_PX, MIN_SIZE_PX, camera_info_msg, image_msg, pose_msg
+from pickcell.conversions import COMPRESSED_SUFFIX, MAX_SIZE_PX, MIN_SIZE_PX, camera_info_msg, compressed_msg, image_msg, pose_msg
 from pickcell.params import FRAME_PREFIX, Param, declare_all
 from pickcell.qos import LATCHED_LAST
 from pickcell_core.sim.camera import RENDER_PATHS, Camera
@@ -37,6 +37,7 @@ PARAMS = (
     Param("obs_size", 160, "Side of the square observation, pixels", MIN_SIZE_PX, MAX_SIZE_PX),
     Param("render_path", "fast", "fast: render the crop only; full: render 720x1280, crop, resize", choices=RENDER_PATHS),
     Param("frame_id", CAMERA_FRAME, "Frame of the images (REP 103 optical frame), after frame_prefix"),
+    Param("compressed", False, "Also send the colour image as PNG on camera/color/image_raw/compressed (for a trainer on another host)"),
     FRAME_PREFIX,
 )
 
@@ -53,6 +54,8 @@ class CameraNode(Node):
         self.episode: int | None = None
         self.last_stamp = Time()  # of the last frame published
         self.color_pub = self.create_publisher(Image, "camera/color/image_raw", qos_profile_sensor_data)
+        compressed = "camera/color/image_raw" + COMPRESSED_SUFFIX
+        self.compressed_pub = self.create_publisher(CompressedImage, compressed, qos_profile_sensor_data) if p["compressed"] else None
         self.color_info_pub = self.create_publisher(CameraInfo, "camera/color/camera_info", LATCHED_LAST)
         self.depth_pub = self.create_publisher(Image, "camera/depth/image_raw", qos_profile_sensor_data)
         self.depth_info_pub = self.create_publisher(CameraInfo, "camera/depth/camera_info", LATCHED_LAST)
@@ -113,6 +116,8 @@ class CameraNode(Node):
         self.last_stamp = stamp
         self.publish_info(header)
         self.color_pub.publish(image_msg(frame.rgb, "rgb8", header))
+        if self.compressed_pub is not None:
+            self.compressed_pub.publish(compressed_msg(frame.rgb, header))
         self.depth_pub.publish(image_msg(frame.depth_m, "32FC1", header))
         self.segmentation_pub.publish(image_msg(frame.segmentation, "32SC1", header))
         poses = ParcelPoses(header=Header(stamp=header.stamp, frame_id=self.base_frame))

@@ -5,4 +5,21 @@ CELL_NODES = ("executor", "camera", "reward")  # in every cell's namespace
 ACTORS = ("expert", "policy")  # one of them per cell: the scripted expert or the learned policy
 RECORDER = "recorder"  # per cell, when its episodes are recorded
 GRAPH_NODES = ("trainer", "discriminator")  # once per graph (root namespace), while training
+IMAGE_TRANSPORTS = ("raw", "compressed")  # how the trainer takes colour frames: Image, or the camera's PNG CompressedImage
 FRAMED_NODES = ("executor", "camera", "policy")  # they send frame ids: a cell's are prefixed cell_i/ (parameter frame_prefix)
+
+
+def cell_namespace(cell: int, host: str = "") -> str:
+    """A cell's namespace: /cell_<cell>, or /<host>/cell_<cell> for cells serving a trainer
+    on another host (unique across hosts; its frames are <host>/cell_<cell>/...). ValueError
+    if ``host`` is not a ROS name token (letters, digits, _; not starting with a digit)."""
+    if host and not (host[0].isalpha() and host.isascii() and host.replace("_", "a").isalnum()):
+        raise ValueError(f"a cell host name is letters, digits and _, starting with a letter; got {host!r}")
+    return f"/{host}/cell_{cell}" if host else f"/cell_{cell}"
+
+
+def host_name(name: str) -> str:
+    """``name`` (e.g. this machine's host name) as a ROS name token: lower case, every
+    other character than a letter or digit as _, a leading digit behind h."""
+    token = "".join(ch if ch.isascii() and ch.isalnum() else "_" for ch in name.lower()).strip("_") or "host"
+    return token if token[0].isalpha() else f"h{token}"

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import enum
 
+from pickcell.cell_nodes import IMAGE_TRANSPORTS
 from pickcell.weights import TRANSPORTS
 from pickcell_core.learning.presets import CRITICS, EXPLORATIONS, LOSSES, PRESETS
 from pickcell_core.task import FAILURE_RULES
@@ -55,3 +56,4 @@ Critic = _choices("Critic", CRITICS, "Q-learning critics.")
 Exploration = _choices("Exploration", EXPLORATIONS, "How a training pick is chosen from the Q map.")
 Loss = _choices("Loss", LOSSES, "TD loss.")
 WeightsTransport = _choices("WeightsTransport", TRANSPORTS, "How the trainer sends weights to the policy nodes (pickcell.weights).")
+ImageTransport = _choices("ImageTransport", IMAGE_TRANSPORTS, "How colour frames reach the trainer: raw, or PNG (lossless).")

@@ -9,7 +9,7 @@ from typing import Annotated
 import typer
 
 from pickcell.choices import Actor, Failure, Mode, Policy, RenderPath
-from pickcell.cli_support import DomainId, Restarts
+from pickcell.cli_support import Discovery, DomainId, Restarts
 from pickcell.learning_cli import evaluate, train_app
 
 SimTime = Annotated[
@@ -158,6 +158,73 @@ def record_expert(
         on_summary = lambda s: picked.append(s["picked"])  # noqa: E731
         bringup.run(graph, episodes, seed, mode.value, obs_size, on_summary, on_result=lambda c, r: bar.update())
     typer.echo(f"recorded {episodes} episodes ({sum(picked)} parcels picked) under {out / 'cell_0'}")
+
+
+@app.command("cells")
+def serve_cells(
+    count: Annotated[int, typer.Option(min=1, max=16, help="Cells to start on this host, each with its own world.")] = 1,
+    host: Annotated[
+        str | None, typer.Option(help="Their name: namespaces /<host>/cell_i, frames <host>/cell_i/... (default: this machine's name).")
+    ] = None,
+    obs_size: Annotated[int, typer.Option(min=16, max=1024, help="Observation side, px: the trainer's.")] = 160,
+    failure: Annotated[Failure, typer.Option(help=FAILURE_HELP)] = Failure.discard,
+    style_reward: Annotated[bool, typer.Option(help="ursfo: the reward nodes ask the trainer's discriminator for the style term.")] = False,
+    compressed: Annotated[
+        bool, typer.Option(help="The cameras also send PNG frames (pickcell train --image-transport compressed).")
+    ] = False,
+    domain_id: DomainId = None,
+    discovery: Discovery = "localhost",
+    restarts: Restarts = 3,
+    log_dir: Annotated[Path, typer.Option(help="Where each node's output goes.")] = Path("runs/cells"),
+) -> None:
+    """Start cells (executor, camera, reward, policy) that serve a trainer elsewhere
+    (`pickcell train ... --remote-cells N`): the policies act once its weights come over DDS.
+    Runs until Ctrl-C."""
+    import socket
+
+    from pickcell import bringup, processes
+    from pickcell.cell_nodes import host_name
+    from pickcell.cli_support import graph_domain, graph_errors
+
+    name = host if host is not None else host_name(socket.gethostname())
+    domain = graph_domain(domain_id, discovery)
+    try:
+        graph = processes.Graph(
+            cells=count, actor="policy", domain_id=domain, log_dir=log_dir, restarts=restarts, discovery=discovery, host=name
+        )
+    except ValueError as err:
+        typer.echo(f"error: {err}", err=True)
+        raise typer.Exit(2) from err
+    graph.node_args = bringup.training_cell_args(obs_size, failure.value, style_reward, compressed)
+    graph.node_args["policy"] = ["-p", "await_weights:=true"]
+    names = ", ".join(graph.namespace(c) for c in range(count))
+
+    def ready() -> None:
+        typer.echo(f"serving {names} on ROS domain {domain} (discovery {discovery}); Ctrl-C stops them", err=True)
+
+    with graph_errors("stopped"):
+        bringup.serve(graph, ready)
+
+
+@app.command("discovery-server")
+def discovery_server(
+    address: Annotated[str, typer.Option(help="Address to listen on (0.0.0.0: every interface).")] = "0.0.0.0",
+    port: Annotated[int, typer.Option(min=1, max=65535, help="UDP port (Fast DDS default 11811).")] = 11811,
+    server_id: Annotated[int, typer.Option(min=0, max=255, help="Its index in ROS_DISCOVERY_SERVER.")] = 0,
+) -> None:
+    """Run a Fast DDS discovery server (what `fastdds discovery` runs on a ROS install), for
+    --discovery server:HOST:PORT on every host of a graph. Runs until Ctrl-C."""
+    import os
+    import sys
+
+    exe = Path(sys.executable).with_name("fast-discovery-server")
+    prefix = Path(sys.prefix)
+    libs = [prefix / "lib", *sorted(prefix.glob("lib/python3*/site-packages/ros_fastrtps.libs"))]
+    env = os.environ | {"LD_LIBRARY_PATH": os.pathsep.join([*map(str, libs), os.environ.get("LD_LIBRARY_PATH", "")])}
+    if not exe.exists():
+        typer.echo(f"error: {exe} is not installed (on a ROS install: fastdds discovery -i {server_id} -l {address} -p {port})", err=True)
+        raise typer.Exit(1)
+    os.execve(exe, [str(exe), "-i", str(server_id), "-l", address, "-p", str(port)], env)
 
 
 bag_app = typer.Typer(no_args_is_help=True, help="Episode bags: repair what a killed recorder left.")

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import math
 
+import cv2
 import numpy as np
 import pybullet as pb
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point, Pose, Quaternion, TransformStamped, Vector3
-from sensor_msgs.msg import CameraInfo, Image
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 from std_msgs.msg import Header
 from tf2_msgs.msg import TFMessage
 
@@ -22,6 +23,10 @@ ENCODINGS = {"rgb8": (np.uint8, 3), "32FC1": (np.float32, 1), "32SC1": (np.int32
 FUTURE_STAMP_TOLERANCE_S = 1.0  # a frame stamped later than the receiver's clock by more is refused
 UNIT_QUATERNION_TOLERANCE = 1e-3
 MIN_SIZE_PX, MAX_SIZE_PX = 16, 1024  # observation sides the nodes accept (the camera's obs_size range)
+# image_transport's compressed plugin: the topic's suffix and the format of a lossless rgb8 frame
+COMPRESSED_SUFFIX = "/compressed"
+PNG_FORMAT = "rgb8; png compressed bgr8"
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 
 OUTCOME_CODES = {o.value: getattr(PickResult, o.name) for o in Outcome}  # name -> PickResult constant
@@ -56,6 +61,33 @@ def image_array(msg: Image, encoding: str, size_px: int) -> np.ndarray:
         raise ValueError(f"image has {len(msg.data)} bytes with step {msg.step}, expected {expected}")
     array = np.frombuffer(bytes(msg.data), dtype=dtype)
     return array.reshape((size_px, size_px, channels) if channels > 1 else (size_px, size_px))
+
+
+def compressed_msg(rgb: np.ndarray, header: Header) -> CompressedImage:
+    """sensor_msgs/CompressedImage of an H x W x 3 uint8 RGB array, PNG (lossless: the
+    receiver gets the same pixels), as image_transport's compressed plugin writes it."""
+    ok, png = cv2.imencode(".png", cv2.cvtColor(np.ascontiguousarray(rgb, dtype=np.uint8), cv2.COLOR_RGB2BGR))
+    assert ok, "OpenCV failed to encode a PNG"
+    return CompressedImage(header=header, format=PNG_FORMAT, data=png.tobytes())
+
+
+def compressed_array(msg: CompressedImage, size_px: int) -> np.ndarray:
+    """The RGB array of a PNG CompressedImage of size_px x size_px, or ValueError saying
+    what is wrong with it. The size in its header is checked before it is decoded (no
+    image is inflated that is not the one expected)."""
+    if msg.format != PNG_FORMAT:
+        raise ValueError(f"compressed image format is {msg.format[:60]!r}, expected {PNG_FORMAT!r}")
+    data = bytes(msg.data)
+    limit = 2 * size_px * size_px * 3 + 4096  # PNG of the worst (random) image stays well below
+    if len(data) > limit or len(data) < 33 or data[:8] != PNG_SIGNATURE or data[12:16] != b"IHDR":
+        raise ValueError(f"compressed image of {len(data)} bytes is not a PNG of at most {limit} bytes")
+    width, height = int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
+    if (height, width) != (size_px, size_px):
+        raise ValueError(f"compressed image is {height}x{width}, expected {size_px}x{size_px}")
+    bgr = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+    if bgr is None or bgr.shape != (size_px, size_px, 3):
+        raise ValueError("compressed image does not decode to a colour image")
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
 
 
 def received_image(msg: Image, encoding: str, size_px: int, now_ns: int) -> np.ndarray:

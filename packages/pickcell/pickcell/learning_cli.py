@@ -18,8 +18,8 @@ from typing import Annotated
 
 import typer
 
-from pickcell.choices import Critic, Exploration, Failure, Loss, Mode, Preset, WeightsTransport
-from pickcell.cli_support import DomainId, Restarts
+from pickcell.choices import Critic, Exploration, Failure, ImageTransport, Loss, Mode, Preset, WeightsTransport
+from pickcell.cli_support import Discovery, DomainId, Restarts
 
 train_app = typer.Typer(no_args_is_help=True, help="Train a pick policy: bc, dql or ursfo.")
 
@@ -51,9 +51,11 @@ def _through_graph(
     domain_id: int | None,
     failure: str = "discard",
     restarts: int = 0,
+    discovery: str = "localhost",
 ) -> None:
-    """Run the trainer node with ``params`` over ``cells`` cells (a cell node that dies is
-    started again up to ``restarts`` times); exit with the trainer's code."""
+    """Run the trainer node with ``params`` over ``cells`` cells of its own (a cell node that
+    dies is started again up to ``restarts`` times) and those of other commands that join
+    (params' remote_cells), discovering as ``discovery`` says; exit with the trainer's code."""
     from pickcell import bringup, processes
     from pickcell.cli_support import graph_domain, graph_errors
     from pickcell_core.learning import checkpoint
@@ -62,13 +64,12 @@ def _through_graph(
         return ("true" if v else "false") if isinstance(v, bool) else str(v)
 
     args = [a for k, v in params.items() for a in ("-p", f"{k}:={value(v)}")]
-    graph = processes.Graph(cells=cells, actor="policy", domain_id=graph_domain(domain_id), log_dir=log_dir, restarts=restarts)
-    # A training cell sends its arm's state at each waypoint only: no one views it, and 30 Hz of
-    # joint_states and tf makes an episode's physics ≈ 30 % slower (4.5 -> 5.9 s, measured).
-    executor = ["-p", f"failure:={failure}", "-p", "state_rate_hz:=0.0"]
-    graph.node_args = {"camera": ["-p", f"obs_size:={obs_size}"], "executor": executor, "policy": []}
-    if algorithm == "ursfo":
-        graph.node_args["reward"] = ["-p", "use_discriminator:=true"]
+    domain = graph_domain(domain_id, discovery)
+    graph = processes.Graph(cells=cells, actor="policy", domain_id=domain, log_dir=log_dir, restarts=restarts, discovery=discovery)
+    compressed = params.get("image_transport") == "compressed"
+    graph.node_args = bringup.training_cell_args(obs_size, failure, style_reward=algorithm == "ursfo", compressed=compressed)
+    if params.get("remote_cells"):
+        typer.echo(f"waiting for {params['remote_cells']} cells of other commands on ROS domain {domain} (pickcell cells)", err=True)
     with graph_errors("interrupted: the graph was shut down (the run resumes from its newest checkpoint)"):
         code = bringup.train(graph, args, out, discriminator=algorithm == "ursfo")
     if code != 0:
@@ -174,12 +175,23 @@ def _rl_command(algorithm: str):
         keep_checkpoints: KeepCheckpoints = 0,
         device: Device = "auto",
         in_process: InProcess = False,
-        cells: Annotated[int, typer.Option(min=1, max=16, help="Graph runs: cells to learn from.")] = 1,
+        cells: Annotated[int, typer.Option(min=0, max=16, help="Graph runs: cells of this command to learn from (/cell_0 ...).")] = 1,
+        remote_cells: Annotated[
+            int, typer.Option(min=0, max=256, help="Graph runs: cells of `pickcell cells` (other hosts) to wait for; more may join.")
+        ] = 0,
         domain_id: DomainId = None,
+        discovery: Discovery = "localhost",
         restarts: Restarts = 3,
         weights_transport: Annotated[
-            WeightsTransport, typer.Option(help="Graph runs: how the policy nodes get the weights: path (a file here) or data (over DDS).")
-        ] = WeightsTransport.path,
+            WeightsTransport | None,
+            typer.Option(
+                help="Graph runs: how policy nodes get the weights: path (a file here) or data (over DDS) [path; data if --remote-cells]."
+            ),
+        ] = None,
+        image_transport: Annotated[
+            ImageTransport,
+            typer.Option(help="Graph runs: frames from the cells raw, or PNG (lossless; their cameras' --compressed): for slow links."),
+        ] = ImageTransport.raw,
         log_dir: LogDir = Path("runs/train-logs"),
     ) -> None:
         from pickcell_core.learning.dql import DQLConfig
@@ -216,13 +228,19 @@ def _rl_command(algorithm: str):
         if algorithm == "ursfo":
             options |= {"lambda2_schedule": lambda2, "lambda2_horizon_steps": lambda2_horizon}
         if not in_process:
+            transport = weights_transport or (WeightsTransport.data if remote_cells else WeightsTransport.path)
+            if cells + remote_cells == 0:
+                _fail(ValueError("no cell to learn from: --cells 0 goes with --remote-cells N"))
+            if remote_cells and transport is not WeightsTransport.data:
+                _fail(ValueError("--remote-cells needs --weights-transport data: cells on other hosts cannot read this host's files"))
             params = options | {"algorithm": algorithm, "steps": steps, "out_dir": out.resolve(), "checkpoint_every": checkpoint_every}
             params["keep_checkpoints"] = keep_checkpoints
             params |= {"mode": mode.value, "failure": failure.value, "obs_size": size, "first_seed": first_seed, "device": device}
-            params |= {"cells": cells, "weights_transport": weights_transport.value}
+            params |= {"cells": cells, "remote_cells": remote_cells, "weights_transport": transport.value}
+            params["image_transport"] = image_transport.value
             if expert_obs is not None:
                 params["expert_obs"] = expert_obs.resolve()
-            _through_graph(algorithm, params, out, cells, size, log_dir, domain_id, failure.value, restarts)
+            _through_graph(algorithm, params, out, cells, size, log_dir, domain_id, failure.value, restarts, discovery)
             return
         rl = {
             "steps": steps,

@@ -41,6 +41,7 @@ from pickcell_interfaces.msg import Weights
 
 PARAMS = (
     Param("checkpoint", "", "Path of the bc/dql/ursfo .safetensors checkpoint to act with"),
+    Param("await_weights", False, "With no checkpoint: act once weights come on policy/weights_data (a cell serving a remote trainer)"),
     WEIGHTS_DIR,
     Param("epsilon", 0.0, "Probability of a uniformly random pixel instead of the arg-max (0: greedy)", 0.0, 1.0, runtime=True),
     Param("temperature", 0.0, "Boltzmann exploration: draw from softmax(Q / temperature) (0: arg-max)", 0.0, 1e6, runtime=True),
@@ -73,8 +74,13 @@ class PolicyNode(ActorNode):
         p = self.params
         set_threads(p["torch_threads"])
         self.device = resolve_device(p["device"])
-        self.policy = self.load(p["checkpoint"])
-        self.weights_dir = weights_folder(p["weights_dir"], p["checkpoint"])
+        self.policy: QMapPolicy | None = None  # await_weights: none until the first weights come
+        if p["checkpoint"] or not p["await_weights"]:
+            self.policy = self.load(p["checkpoint"])
+        else:
+            self.get_logger().info("no checkpoint: acting once weights come on policy/weights_data")
+        # paths on policy/weights are loaded only from this folder (none: only weights_data)
+        self.weights_dir = weights_folder(p["weights_dir"], p["checkpoint"]) if p["weights_dir"] or p["checkpoint"] else None
         self.epsilon, self.temperature, self.rng = p["epsilon"], p["temperature"], np.random.default_rng(p["seed"])
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.q_map_pub = self.create_publisher(Image, "policy/q_map", qos_profile_sensor_data)
@@ -95,6 +101,8 @@ class PolicyNode(ActorNode):
         return policy
 
     def use_camera(self, intrinsics: Intrinsics) -> str:
+        if self.policy is None:
+            return ""
         trained = int(self.policy.meta.get("obs_size", intrinsics.width_px))
         if trained != intrinsics.width_px:
             return f"its images are {intrinsics.width_px} px, the checkpoint was trained on {trained} px frames"
@@ -113,6 +121,9 @@ class PolicyNode(ActorNode):
         return SetParametersResult(successful=True)
 
     def on_weights(self, msg: String) -> None:
+        if self.weights_dir is None:
+            self.get_logger().error("kept the current weights: no checkpoint and no weights_dir, so no path is trusted")
+            return
         refused = check_weights_path(msg.data, self.weights_dir)
         if refused:
             self.get_logger().error(f"kept the current weights: {refused}")
@@ -138,7 +149,10 @@ class PolicyNode(ActorNode):
             return
         self.get_logger().info(f"loaded weights of step {self.policy.meta.get('step')} from {source}")
 
-    def choose(self, stamp: tuple[int, int], parts: dict) -> tuple[int, int]:
+    def choose(self, stamp: tuple[int, int], parts: dict) -> tuple[int, int] | None:
+        if self.policy is None:
+            self.get_logger().warning("no weights yet: not acting", throttle_duration_sec=5.0)
+            return None
         q = self.policy.q_values(parts["rgb"])
         header = Header(frame_id=self.params["frame_prefix"] + self.params["frame_id"])
         header.stamp.sec, header.stamp.nanosec = stamp

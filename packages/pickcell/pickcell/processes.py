@@ -1,6 +1,8 @@
-"""The processes of a node graph: one per node, in namespace /cell_i, with its parameter file
-from params/, on a ROS domain of its own with localhost-only discovery; started, watched
-(a dead node is a GraphError naming it, with its last log lines) and stopped.
+"""The processes of a node graph: one per node, in namespace /cell_i (/<host>/cell_i for cells
+that serve a trainer on another host), with its parameter file from params/, on a ROS domain
+of its own with localhost-only discovery unless another is asked for; started, watched (a
+dead node is a GraphError naming it, with its last log lines) and stopped. A node whose
+supervisor dies gets SIGTERM (no orphan keeps the domain).
 
 The venv's stand-in for what `ros2 launch pickcell cell.launch.py` does on a ROS install
 (ros2 launch does not install from the Python package index).
@@ -18,12 +20,18 @@ from pathlib import Path
 
 import rclpy
 
-from pickcell.cell_nodes import ACTORS, CELL_NODES, FRAMED_NODES, RECORDER
+from pickcell.cell_nodes import ACTORS, CELL_NODES, FRAMED_NODES, RECORDER, cell_namespace
+from pickcell.runtime import SUPERVISOR_PID
 
 STOP_GRACE_S = 5.0
 # Discovery on localhost answers within this: a participant announces itself every 3 s, and
 # one that joins a domain where others came and went can wait for that (measured: 3.0 s).
 DOMAIN_LISTEN_S = 3.5
+DISCOVERY_HELP = (
+    "localhost (this host only: the default), subnet (multicast on the local networks), peers:HOST,... (static peers, "
+    "and this host), server:HOST:PORT (a Fast DDS discovery server, e.g. `pickcell discovery-server`)"
+)
+DISCOVERY_VARIABLES = ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_STATIC_PEERS", "ROS_DISCOVERY_SERVER")
 
 
 class GraphError(RuntimeError):
@@ -40,15 +48,37 @@ def params_dir() -> Path:
     return Path(get_package_share_directory("pickcell")) / "params"
 
 
-def isolated_env(domain_id: int) -> dict[str, str]:
-    """Environment of a graph that sees no other graph and no network."""
-    return {**os.environ, "ROS_DOMAIN_ID": str(domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+def discovery_variables(spec: str) -> dict[str, str]:
+    """The ROS 2 Jazzy / Fast DDS environment of a discovery spec (DISCOVERY_HELP): localhost
+    and subnet set ROS_AUTOMATIC_DISCOVERY_RANGE; peers:H1,H2 adds ROS_STATIC_PEERS to
+    localhost; server:HOST:PORT sets ROS_DISCOVERY_SERVER. ValueError for anything else."""
+    kind, _, rest = spec.partition(":")
+    if kind in ("localhost", "subnet") and not rest:
+        return {"ROS_AUTOMATIC_DISCOVERY_RANGE": kind.upper()}
+    if kind == "peers" and rest:
+        peers = rest.split(",")
+        if all(peers) and all(set(h) <= set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789.-:") for h in peers):
+            return {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_STATIC_PEERS": ";".join(peers)}
+    if kind == "server":
+        host, _, port = rest.rpartition(":")
+        if host and port.isdigit() and 0 < int(port) < 65536:
+            return {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET", "ROS_DISCOVERY_SERVER": f"{host}:{port}"}
+    raise ValueError(f"discovery must be one of {DISCOVERY_HELP}; got {spec!r}")
 
 
-def init_ros(domain_id: int, context: rclpy.Context | None = None) -> None:
+def isolated_env(domain_id: int, discovery: str = "localhost") -> dict[str, str]:
+    """Environment of a graph on ``domain_id`` that discovers only what ``discovery`` says
+    (localhost: no other host and no network)."""
+    env = {k: v for k, v in os.environ.items() if k not in DISCOVERY_VARIABLES}
+    return env | {"ROS_DOMAIN_ID": str(domain_id)} | discovery_variables(discovery)
+
+
+def init_ros(domain_id: int, context: rclpy.Context | None = None, discovery: str = "localhost") -> None:
     """rclpy for this process (the command's own driver node, or a probe's ``context``),
-    localhost-only as its graph."""
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    discovering as its graph does."""
+    for name in DISCOVERY_VARIABLES:
+        os.environ.pop(name, None)
+    os.environ.update(discovery_variables(discovery))
     rclpy.init(args=None, context=context, domain_id=domain_id)
 
 
@@ -93,6 +123,7 @@ class NodeProcess:
 
     cell: int | None  # None: a node of the whole graph (trainer, discriminator)
     name: str
+    namespace: str
     popen: subprocess.Popen
     log_path: Path
     args: list[str] = field(default_factory=list)  # what it was started with (beyond namespace and parameter file)
@@ -101,7 +132,7 @@ class NodeProcess:
 
     def describe(self) -> str:
         """'node of /cell_i'."""
-        return self.name if self.cell is None else f"{self.name} of /cell_{self.cell}"
+        return self.name if self.cell is None else f"{self.name} of {self.namespace}"
 
     def log_tail(self, lines: int = 8) -> str:
         """The last lines the node wrote."""
@@ -124,10 +155,18 @@ class Graph:
     restarts: int = 0  # a cell node that dies is started again up to this many times (0: a death ends the run)
     restarted: list[NodeProcess] = field(default_factory=list)  # started again since the driver last took them
     sim_time: bool = False  # every cell node runs on its cell's simulated clock (use_sim_time)
+    discovery: str = "localhost"  # how its nodes find others (DISCOVERY_HELP)
+    host: str = ""  # cells in /<host>/cell_i, frames <host>/cell_i/... (unique across hosts); '': /cell_i
 
     def __post_init__(self) -> None:
         if self.actor not in ACTORS:
             raise ValueError(f"a cell's actor is one of {ACTORS}, not {self.actor!r}")
+        discovery_variables(self.discovery)  # ValueError if it is not a discovery spec
+        cell_namespace(0, self.host)  # ValueError if it is no host name
+
+    def namespace(self, cell: int) -> str:
+        """The namespace of cell ``cell``: /cell_<cell> or /<host>/cell_<cell>."""
+        return cell_namespace(cell, self.host)
 
     def start(self) -> None:
         """Start every node of every cell."""
@@ -149,18 +188,19 @@ class Graph:
         to a log file (appended to after a restart), its stderr to ours if ``console``."""
         exe = Path(sys.executable).with_name(name)
         params = params_dir() / f"{name}.yaml"
-        namespace = "/" if cell is None else f"/cell_{cell}"
+        namespace = "/" if cell is None else self.namespace(cell)
         cmd = [str(exe), "--ros-args", "-r", f"__ns:={namespace}", "-r", "/clock:=clock", "--params-file", str(params)]
         if cell is not None:  # the cell's frames are its own on a shared /tf; its nodes on its clock, if asked
-            cmd += ["-p", f"frame_prefix:=cell_{cell}/"] if name in FRAMED_NODES else []
+            cmd += ["-p", f"frame_prefix:={namespace[1:]}/"] if name in FRAMED_NODES else []
             cmd += ["-p", "use_sim_time:=true"] if self.sim_time else []
         cmd += [*args, *self.node_args.get(name, [])]
-        log_path = self.log_dir / (f"{name}.log" if cell is None else f"cell_{cell}_{name}.log")
+        log_path = self.log_dir / (f"{name}.log" if cell is None else f"{namespace[1:].replace('/', '_')}_{name}.log")
         self.log_dir.mkdir(parents=True, exist_ok=True)
         log = log_path.open("a" if restarts else "w")
         stderr = None if console else subprocess.STDOUT
-        popen = subprocess.Popen(cmd, env=isolated_env(self.domain_id), stdout=log, stderr=stderr, start_new_session=True)
-        proc = NodeProcess(cell, name, popen, log_path, args, console, restarts)
+        env = isolated_env(self.domain_id, self.discovery) | {SUPERVISOR_PID: str(os.getpid())}  # (runtime.die_with_supervisor)
+        popen = subprocess.Popen(cmd, env=env, stdout=log, stderr=stderr, start_new_session=True)
+        proc = NodeProcess(cell, name, namespace, popen, log_path, args, console, restarts)
         self.processes.append(proc)
         return proc
 

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import ctypes
+import os
+import signal
 import sys
 from collections.abc import Callable
 
@@ -14,6 +17,20 @@ from rclpy.timer import Timer
 from pickcell.params import ParameterError
 
 EXIT_BAD_PARAMETERS = 2
+SUPERVISOR_PID = "PICKCELL_SUPERVISOR_PID"  # set by the pickcell command that starts a node (processes.Graph)
+PR_SET_PDEATHSIG = 1  # prctl(2)
+
+
+def die_with_supervisor() -> None:
+    """A node started by a pickcell command gets SIGTERM when that command dies (even by
+    SIGKILL), and exits at once if it is gone already: no orphan node stays on the graph's
+    domain. Nodes started otherwise (ros2 run, ros2 launch) are left alone."""
+    supervisor = os.environ.get(SUPERVISOR_PID, "")
+    if not supervisor.isdigit() or not sys.platform.startswith("linux"):
+        return
+    ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    if os.getppid() != int(supervisor):
+        sys.exit(f"the pickcell command that started this node (pid {supervisor}) is gone")
 
 
 def steady_timer(node: Node, period_s: float, callback: Callable[[], None]) -> Timer:
@@ -27,6 +44,7 @@ def run(make_node: Callable[[], Node], threads: int = 1, spin: Callable[[Node, E
     """rclpy.init -> node -> spin (``executor.spin()``, or ``spin(node, executor)``) until
     Ctrl-C or shutdown -> clean up; a node whose parameters are refused exits with
     EXIT_BAD_PARAMETERS and the reason on stderr."""
+    die_with_supervisor()
     rclpy.init(args=sys.argv)
     node = None
     try:

@@ -2,12 +2,16 @@
 demonstration bags (bc).
 
 dql / ursfo: the trainer resets each cell (``/cell_<c>/reset_scene``, seeds first_seed,
-first_seed + 1, ... in the order episodes start), pairs every pick result with the colour
-frame it was chosen on (``frame_stamp``) and the next frame (s') into a transition, and
-feeds it to the run (replay, an update when due, checkpoints): the core's ``RLRun``, as
-in-process training. The cells' ``policy`` nodes act with the trainer's newest weights
-(``actor.safetensors`` in out_dir, announced on ``/cell_<c>/policy/weights`` every
-``sync_every`` steps) and its epsilon (set as their parameter); for ursfo the
+first_seed + 1, ... in the order episodes start; with ``remote_cells``, also every cell of
+another command or host that shows up on the domain, ``/<host>/cell_<k>``: it waits for that
+many before the first episode, takes in later ones as they come, and gives the seed of an
+episode whose cell went away to the next cell that starts one), pairs every pick result
+with the colour frame it was chosen on (``frame_stamp``; raw, or PNG: ``image_transport``)
+and the next frame (s') into a transition, and feeds it to the run (replay, an update when
+due, checkpoints): the core's ``RLRun``, as in-process training. The cells' ``policy``
+nodes act with the trainer's newest weights (``actor.safetensors`` in out_dir, announced on
+``/cell_<c>/policy/weights`` every ``sync_every`` steps, or its bytes on
+``policy/weights_data``) and its epsilon (set as their parameter); for ursfo the
 ``discriminator`` node gets new weights too, each cell's reward node gets lambda2, and
 the trainer logs the reward service's (f, style, r_tot) of each transition. A cell that shows
 nothing for ``stall_timeout_s`` while it plays (its executor died and was started again:
@@ -27,6 +31,7 @@ bc: trains on the bags in ``demos`` for ``steps`` updates, announcing each check
 
 from __future__ import annotations
 
+import re
 import time
 from pathlib import Path
 
@@ -37,12 +42,22 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import CameraInfo, Image
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 from std_msgs.msg import Header, String
 from tqdm import tqdm
 
 from pickcell import runtime
-from pickcell.conversions import MAX_SIZE_PX, MIN_SIZE_PX, OUTCOME_NAMES, image_msg, received_image
+from pickcell.cell_nodes import IMAGE_TRANSPORTS
+from pickcell.conversions import (
+    COMPRESSED_SUFFIX,
+    MAX_SIZE_PX,
+    MIN_SIZE_PX,
+    OUTCOME_NAMES,
+    check_stamp,
+    compressed_array,
+    image_msg,
+    received_image,
+)
 from pickcell.params import Param, ParameterError, declare_all
 from pickcell.qos import LATCHED, LATCHED_LAST, RESULTS
 from pickcell.weights import TRANSPORTS, weights_messages
@@ -68,7 +83,8 @@ PARAMS = (
     Param("algorithm", "dql", "What to learn", choices=ALGORITHMS),
     Param("out_dir", "runs/trainer", "Checkpoints, metrics.jsonl, TensorBoard events; a run resumes from here"),
     Param("steps", 200_000, "Environment steps (dql, ursfo) or updates (bc)", 1, 10**9),
-    Param("cells", 1, "Cells to learn from: /cell_0 ... /cell_<cells-1>", 1, 16),
+    Param("cells", 1, "Cells of this graph to learn from: /cell_0 ... /cell_<cells-1>", 0, 16),
+    Param("remote_cells", 0, "Cells of other commands or hosts (pickcell cells) to wait for; later ones join too", 0, 256),
     Param("mode", "side", "Pick mode of the training episodes", choices=C.MODES),
     Param("obs_size", 160, "Side of the observations, px (the camera's)", MIN_SIZE_PX, MAX_SIZE_PX),
     Param("first_seed", 0, "Seed of the first training episode", 0, EVAL_FIRST_SEED - 1),
@@ -102,6 +118,12 @@ PARAMS = (
     Param("checkpoint_every", 10_000, "Steps between checkpoints", 1, 10**9),
     Param("keep_checkpoints", 0, "Checkpoints kept in out_dir, the newest (0: every one)", 0, 10**6),
     Param("stall_timeout_s", 30.0, "A playing cell that shows nothing for this long starts its episode over, s", 1.0, 3600.0),
+    Param(
+        "image_transport",
+        "raw",
+        "Colour frames from the cells: raw or compressed (PNG; their cameras' compressed)",
+        choices=IMAGE_TRANSPORTS,
+    ),
     Param("weights_transport", "path", "How weights reach the policy nodes: path (a file here) or data (over DDS)", choices=TRANSPORTS),
     Param("sync_every", 50, "Steps between weight announcements to the policy (and discriminator) nodes", 1, 10**9),
     Param("torch_threads", 0, "Torch intra-op threads of the learner (0: every core)", 0, 256),
@@ -110,10 +132,17 @@ PARAMS = (
 )
 
 
-class CellStream:
-    """One cell's side of the run: its transitions being assembled, episode and seed."""
+REMOTE_CELL = re.compile(r"(/[A-Za-z][A-Za-z0-9_]*)*/cell_[0-9]+")  # the namespace of a cell, on any host
+RESET_TYPE = "pickcell_interfaces/srv/ResetScene"
+FIND_CELLS_S = 1.0  # how often the graph is looked through for cells that joined (remote_cells)
 
-    def __init__(self) -> None:
+
+class CellStream:
+    """One cell's side of the run: its namespace, its transitions being assembled, episode
+    and seed (the trainer node adds the cell's clients and publishers)."""
+
+    def __init__(self, ns: str) -> None:
+        self.ns = ns
         self.transitions = CellTransitions(FRAMES_KEPT)
         self.seed = -1  # of the newest episode
         self.key = 0  # the trainer's number of the newest episode asked for
@@ -171,30 +200,60 @@ class TrainerNode(Node):
         except (FileNotFoundError, ValueError) as err:  # a checkpoint that cannot be read or does not fit is a ValueError
             raise ParameterError(f"node '{self.get_name()}': {err}") from err
         self.next_episode = self.run.episodes  # the seed index of the next episode to start
-        self.cells = [CellStream() for _ in range(p["cells"])]
-        frames_qos = QoSProfile(depth=FRAMES_KEPT, reliability=ReliabilityPolicy.BEST_EFFORT)
-        self.resets, self.rewards, self.policy_params, self.reward_params, self.weights_pubs = [], [], [], [], []
-        for c in range(p["cells"]):
-            ns = f"/cell_{c}"
-            self.create_subscription(Image, f"{ns}/camera/color/image_raw", lambda m, c=c: self.on_frame(c, m), frames_qos)
-            self.create_subscription(CameraInfo, f"{ns}/camera/color/camera_info", lambda m, c=c: self.on_camera_info(c, m), LATCHED_LAST)
-            self.create_subscription(PickResult, f"{ns}/pick_result", lambda m, c=c: self.on_result(c, m), RESULTS)
-            self.create_subscription(EpisodeEvent, f"{ns}/episode", lambda m, c=c: self.on_episode(c, m), LATCHED)
-            self.resets.append(self.create_client(ResetScene, f"{ns}/reset_scene"))
-            self.rewards.append(self.create_client(ComputeReward, f"{ns}/compute_reward"))
-            self.policy_params.append(AsyncParameterClient(self, f"{ns}/policy"))
-            self.reward_params.append(AsyncParameterClient(self, f"{ns}/reward"))
-            self.weights_pubs.append(self.create_publisher(String, f"{ns}/policy/weights", LATCHED))
+        self.redo: list[int] = []  # seeds of episodes whose cell went away: the next cells start them
+        if p["remote_cells"] and p["weights_transport"] != "data":
+            raise ParameterError("remote_cells needs weights_transport 'data': a cell on another host cannot read this host's files")
+        if not p["cells"] + p["remote_cells"]:
+            raise ParameterError("there is no cell to learn from: cells and remote_cells are both 0")
+        self.frames_qos = QoSProfile(depth=FRAMES_KEPT, reliability=ReliabilityPolicy.BEST_EFFORT)
+        self.cells: list[CellStream] = []
+        self.weights_messages: list[Weights] = []  # (weights_transport data) the newest content's chunks, for cells that join
+        self.weights_path: Path | None = None
         self.disc_weights_pub = self.create_publisher(String, "/discriminator/weights", LATCHED)
-        self.weights_data_pubs: list = []  # (weights_transport data) made at the first announcement: their depth is its chunks
+        self.begun = False  # an episode was started (remote_cells: once that many cells were there)
         self.sent_epsilon = self.sent_lambda2 = None
         self.wrong_cameras: set[int] = set()  # cells whose camera_info is not of obs_size
         self.dropped = 0
         self.exit_code: int | None = None  # set by a callback that must stop the run
         self.bar = tqdm(total=p["steps"], initial=self.learner.step, unit="step", desc=p["algorithm"])
         self.publish_weights()
+        for c in range(p["cells"]):
+            self.add_cell(f"/cell_{c}")
+        if p["remote_cells"]:
+            runtime.steady_timer(self, FIND_CELLS_S, self.find_cells)
         self.turn = 0  # the cell whose transition goes first next time (see ``spin``)
         runtime.steady_timer(self, 0.05, self.drive)
+
+    def add_cell(self, ns: str) -> None:
+        """Learn from the cell in namespace ``ns`` too: its streams, services and parameter
+        clients; it gets the newest weights at once."""
+        c, cell = len(self.cells), CellStream(ns)
+        frames = f"{ns}/camera/color/image_raw"
+        if self.p["image_transport"] == "compressed":
+            self.create_subscription(CompressedImage, frames + COMPRESSED_SUFFIX, lambda m: self.on_frame(c, m), self.frames_qos)
+        else:
+            self.create_subscription(Image, frames, lambda m: self.on_frame(c, m), self.frames_qos)
+        self.create_subscription(CameraInfo, f"{ns}/camera/color/camera_info", lambda m: self.on_camera_info(c, m), LATCHED_LAST)
+        self.create_subscription(PickResult, f"{ns}/pick_result", lambda m: self.on_result(c, m), RESULTS)
+        self.create_subscription(EpisodeEvent, f"{ns}/episode", lambda m: self.on_episode(c, m), LATCHED)
+        cell.reset_client = self.create_client(ResetScene, f"{ns}/reset_scene")
+        cell.reward_client = self.create_client(ComputeReward, f"{ns}/compute_reward")
+        cell.policy_params = AsyncParameterClient(self, f"{ns}/policy")
+        cell.reward_params = AsyncParameterClient(self, f"{ns}/reward")
+        cell.weights_pub = self.create_publisher(String, f"{ns}/policy/weights", LATCHED)
+        cell.weights_data_pub = None  # made when weights go out as data: its depth is their chunks
+        self.cells.append(cell)
+        self.send_weights(cell)
+        if c >= self.p["cells"]:
+            self.get_logger().info(f"{ns} joined: {len(self.cells)} cells")
+
+    def find_cells(self) -> None:
+        """Take in every cell on the domain (a reset_scene service in a namespace .../cell_<k>) not known yet."""
+        known = {cell.ns for cell in self.cells}
+        for name, types in self.get_service_names_and_types():
+            ns = name.removesuffix("/reset_scene")
+            if ns != name and RESET_TYPE in types and ns not in known and REMOTE_CELL.fullmatch(ns):
+                self.add_cell(ns)
 
     def meta(self) -> dict:
         """What the checkpoints carry besides the learner's state."""
@@ -208,24 +267,29 @@ class TrainerNode(Node):
 
     # --- weights and schedules for the other nodes
     def publish_weights(self) -> None:
-        """Write actor.safetensors (Q network, and D for ursfo) and announce it; the
-        schedules go out again next (to nodes started again since)."""
+        """Write actor.safetensors (Q network, and D for ursfo) and announce it to every cell
+        (its path, or its bytes: weights_transport); the schedules go out again next (to
+        nodes started again since)."""
         self.sent_epsilon = self.sent_lambda2 = None
         path = checkpoint.save(self.out_dir / "actor", *self._actor_state())
+        self.weights_path = path.resolve()
         if self.p["weights_transport"] == "data":  # the tensors themselves, for cells on other hosts
-            messages = weights_messages(path, self.learner.step, self.get_clock().now().to_msg())
-            if not self.weights_data_pubs:  # keeping the chunks of the newest content only
-                qos = QoSProfile(depth=len(messages), durability=DurabilityPolicy.TRANSIENT_LOCAL)
-                topics = [f"/cell_{c}/policy/weights_data" for c in range(len(self.cells))]
-                self.weights_data_pubs = [self.create_publisher(Weights, topic, qos) for topic in topics]
-            for pub in self.weights_data_pubs:
-                for msg in messages:
-                    pub.publish(msg)
-        else:
-            for pub in self.weights_pubs:
-                pub.publish(String(data=str(path.resolve())))
+            self.weights_messages = weights_messages(path, self.learner.step, self.get_clock().now().to_msg())
+        for cell in self.cells:
+            self.send_weights(cell)
         if self.p["algorithm"] == "ursfo":
-            self.disc_weights_pub.publish(String(data=str(path.resolve())))
+            self.disc_weights_pub.publish(String(data=str(self.weights_path)))
+
+    def send_weights(self, cell: CellStream) -> None:
+        """The newest weights to one cell's policy node."""
+        if self.p["weights_transport"] != "data":
+            cell.weights_pub.publish(String(data=str(self.weights_path)))
+            return
+        if cell.weights_data_pub is None:  # transient-local, keeping the chunks of the newest content only
+            qos = QoSProfile(depth=len(self.weights_messages), durability=DurabilityPolicy.TRANSIENT_LOCAL)
+            cell.weights_data_pub = self.create_publisher(Weights, f"{cell.ns}/policy/weights_data", qos)
+        for msg in self.weights_messages:
+            cell.weights_data_pub.publish(msg)
 
     def _actor_state(self):
         tensors, meta = self.learner.actor_state()
@@ -234,14 +298,16 @@ class TrainerNode(Node):
     def send_schedules(self) -> None:
         """Epsilon and temperature to the policy nodes, lambda2 to the reward nodes, when they change."""
         eps = (round(self.learner.epsilon(), 3), float(self.learner.temperature()))
-        if eps != self.sent_epsilon and all(c.services_are_ready() for c in self.policy_params):
-            for client in self.policy_params:
+        policy_params = [cell.policy_params for cell in self.cells]
+        if eps != self.sent_epsilon and all(c.services_are_ready() for c in policy_params):
+            for client in policy_params:
                 client.set_parameters([Parameter("epsilon", value=float(eps[0])), Parameter("temperature", value=eps[1])])
             self.sent_epsilon = eps
         if self.p["algorithm"] == "ursfo":
             lam = round(self.learner.lambda2(), 3)
-            if lam != self.sent_lambda2 and all(c.services_are_ready() for c in self.reward_params):
-                for client in self.reward_params:
+            reward_params = [cell.reward_params for cell in self.cells]
+            if lam != self.sent_lambda2 and all(c.services_are_ready() for c in reward_params):
+                for client in reward_params:
                     client.set_parameters([Parameter("lambda2", value=float(lam))])
                 self.sent_lambda2 = lam
 
@@ -250,7 +316,7 @@ class TrainerNode(Node):
         """Start an episode on every idle cell while steps remain and at most an episode's
         results, of all cells together, wait for the learner (so the weights the cells act
         with stay close to the learner's, and a slow learner is not buried in cells that run
-        ahead of it); finish when done."""
+        ahead of it), once every cell asked for is there (remote_cells); finish when done."""
         if self.exit_code is not None:
             raise SystemExit(self.exit_code)
         if self.learner.step >= self.p["steps"]:
@@ -258,23 +324,29 @@ class TrainerNode(Node):
         self.send_schedules()
         if sum(len(cell.transitions.pending) for cell in self.cells) > C.ATTEMPTS_PER_EPISODE:
             return  # the cells together run at most an episode ahead of the learner
+        if not self.begun and len(self.cells) < self.p["cells"] + self.p["remote_cells"]:
+            return  # waiting for the cells asked for
         for c, cell in enumerate(self.cells):
             if cell.playing() and time.monotonic() - cell.progress_s > self.p["stall_timeout_s"]:
                 self.start_over(c)
-            elif cell.idle() and not cell.resetting and self.resets[c].service_is_ready() and self.policy_listens(c):
+            elif cell.idle() and not cell.resetting and cell.reset_client.service_is_ready() and self.policy_listens(c):
                 self.start_episode(c)
 
     def policy_listens(self, c: int) -> bool:
-        topic = f"/cell_{c}/camera/color/image_raw"
+        topic = f"{self.cells[c].ns}/camera/color/image_raw"
         return any(i.node_name == "policy" for i in self.get_subscriptions_info_by_topic(topic))
 
     def start_episode(self, c: int, seed: int | None = None) -> None:
-        """Reset cell ``c`` to a new episode: of the next seed, or of ``seed`` (one started over)."""
+        """Reset cell ``c`` to a new episode: of ``seed`` (one started over), of a seed whose
+        cell went away, or of the next seed."""
         cell = self.cells[c]
-        if seed is None:
+        if seed is None and self.redo:
+            seed = self.redo.pop(0)
+        elif seed is None:
             seed, self.next_episode = self.p["first_seed"] + self.next_episode, self.next_episode + 1
+        self.begun = True
         cell.resetting, cell.seed, cell.key, cell.progress_s = True, seed, cell.key + 1, time.monotonic()
-        cell.reset_future = self.resets[c].call_async(ResetScene.Request(seed=seed, mode=self.p["mode"]))
+        cell.reset_future = cell.reset_client.call_async(ResetScene.Request(seed=seed, mode=self.p["mode"]))
         cell.reset_future.add_done_callback(lambda f, c=c: self.on_reset(c, f))
 
     def on_reset(self, c: int, future) -> None:
@@ -282,29 +354,36 @@ class TrainerNode(Node):
         if future is not cell.reset_future:
             return  # a reset given up on (and sent again)
         if not answer.success:
-            self.get_logger().error(f"/cell_{c} refused the reset: {answer.message}")
+            self.get_logger().error(f"{cell.ns} refused the reset: {answer.message}")
             self.exit_code = 1
             return
         cell.ended, cell.resetting, cell.progress_s = False, False, time.monotonic()
         cell.keys[(answer.episode, cell.seed)] = cell.key
         cell.seeds[cell.key] = cell.seed
         cell.transitions.start(cell.key)
-        self.get_logger().info(f"/cell_{c}: episode {answer.episode} started (seed {cell.seed})")
+        self.get_logger().info(f"{cell.ns}: episode {answer.episode} started (seed {cell.seed})")
 
     def start_over(self, c: int) -> None:
         """Cell ``c`` showed nothing for stall_timeout_s while it played: its reset or its
         episode is lost (its executor died); drop what is left of the episode and start it
-        over with its seed."""
+        over with its seed, or, if the cell is gone (no reset service), leave the seed to the
+        next cell that starts an episode."""
         cell = self.cells[c]
         if cell.resetting:
-            self.resets[c].remove_pending_request(cell.reset_future)
+            cell.reset_client.remove_pending_request(cell.reset_future)
             lost = "its reset was not answered"
         else:
             lost = f"its episode is lost, {cell.transitions.drop(cell.key)} results not learned from dropped"
             cell.seeds.pop(cell.key, None)
         cell.keys = {k: key for k, key in cell.keys.items() if key != cell.key}
         quiet = f"nothing for {self.p['stall_timeout_s']:.0f} s"
-        self.get_logger().warning(f"/cell_{c}: {quiet} ({lost}; did its executor restart?): seed {cell.seed} starts over")
+        if not cell.reset_client.service_is_ready():
+            cell.resetting = False
+            cell.transitions.drop(cell.key)
+            self.redo.append(cell.seed)
+            self.get_logger().warning(f"{cell.ns} is gone ({quiet}; {lost}): seed {cell.seed} goes to the next cell that starts")
+            return
+        self.get_logger().warning(f"{cell.ns}: {quiet} ({lost}; did its executor restart?): seed {cell.seed} starts over")
         self.start_episode(c, cell.seed)
 
     def episode_key(self, cell: CellStream, episode: int, seed: int) -> int | None:
@@ -328,14 +407,18 @@ class TrainerNode(Node):
         if (msg.height, msg.width) != (self.p["obs_size"],) * 2 and c not in self.wrong_cameras:
             self.wrong_cameras.add(c)
             self.get_logger().error(
-                f"/cell_{c}'s camera sends {msg.height}x{msg.width} px images, this run learns on {self.p['obs_size']} px"
+                f"{self.cells[c].ns}'s camera sends {msg.height}x{msg.width} px images, this run learns on {self.p['obs_size']} px"
             )
 
-    def on_frame(self, c: int, msg: Image) -> None:
+    def on_frame(self, c: int, msg: Image | CompressedImage) -> None:
         try:
-            frame = received_image(msg, "rgb8", self.p["obs_size"], self.get_clock().now().nanoseconds)
+            if isinstance(msg, CompressedImage):
+                check_stamp(msg.header.stamp, self.get_clock().now().nanoseconds)
+                frame = compressed_array(msg, self.p["obs_size"])
+            else:
+                frame = received_image(msg, "rgb8", self.p["obs_size"], self.get_clock().now().nanoseconds)
         except ValueError as err:
-            self.get_logger().warning(f"dropped a /cell_{c} frame: {err}")
+            self.get_logger().warning(f"dropped a {self.cells[c].ns} frame: {err}")
             return
         self.cells[c].transitions.add_frame((msg.header.stamp.sec, msg.header.stamp.nanosec), frame.copy())
 
@@ -388,7 +471,7 @@ class TrainerNode(Node):
             ready = transitions.ready(limit=1)
             if transitions.dropped > dropped:
                 self.dropped += transitions.dropped - dropped
-                self.get_logger().warning(f"/cell_{c}: a frame was lost; {self.dropped} transitions dropped")
+                self.get_logger().warning(f"{self.cells[c].ns}: a frame was lost; {self.dropped} transitions dropped")
             if ready:
                 return c, ready[0]
         return None
@@ -404,8 +487,8 @@ class TrainerNode(Node):
         self.bar.update()
         cell.picked += t.outcome == "success"
         if t.last:
-            self.get_logger().info(f"/cell_{c}: episode {t.record.episode} learned from ({t.record.step + 1} steps, {cell.picked} picked)")
-            self.run.end_episode(cell.picked, cell.seeds.pop(t.record.episode, -1), c)
+            self.get_logger().info(f"{cell.ns}: episode {t.record.episode} learned from ({t.record.step + 1} steps, {cell.picked} picked)")
+            self.run.end_episode(cell.picked, cell.seeds.pop(t.record.episode, -1), c, cell.ns)
             self.bar.set_postfix(picked=cell.picked, eps=f"{self.learner.epsilon():.2f}")
         self.log_reward(c, t.obs, t.record.source, t.next_obs)
         if self.learner.step % self.p["sync_every"] == 0:
@@ -422,18 +505,19 @@ class TrainerNode(Node):
 
     def log_reward(self, c: int, s: np.ndarray, result: PickResult, s_next: np.ndarray) -> None:
         """Ask the cell's reward service for (f, style, r_tot) of a transition; log it."""
-        if not self.rewards[c].service_is_ready():
+        client = self.cells[c].reward_client
+        if not client.service_is_ready():
             return
         request = ComputeReward.Request(state=image_msg(s, "rgb8", Header()), result=result)
         request.next_state = image_msg(s_next, "rgb8", Header())
         request.action.row, request.action.col = result.row, result.col
         step = self.learner.step
-        future = self.rewards[c].call_async(request)
+        future = client.call_async(request)
         future.add_done_callback(lambda f: self.log_reward_answer(step, c, f.result()))
 
     def log_reward_answer(self, step: int, c: int, answer: ComputeReward.Response) -> None:
         if not answer.success:
-            self.get_logger().warning(f"/cell_{c}/compute_reward refused a transition: {answer.message}")
+            self.get_logger().warning(f"{self.cells[c].ns}/compute_reward refused a transition: {answer.message}")
             return
         self.run.log.log(step, "reward", {"task": answer.task_reward, "style": answer.style_reward, "total": answer.total_reward})
 

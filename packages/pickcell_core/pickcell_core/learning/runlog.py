@@ -23,10 +23,14 @@ class RunLog:
 
     def log(self, step: int, kind: str, metrics: dict[str, float]) -> None:
         """One row of metrics of ``kind`` (train, episode, eval) at ``step``, with its wall time
-        (Unix seconds: rates such as steps per second come from it)."""
+        (Unix seconds: rates such as steps per second come from it). A row of one cell
+        (``cell``: its namespace) goes to TensorBoard under <kind>/<key> and <kind>/<cell>/<key>."""
+        cell = metrics.get("cell", "")
         for key, value in metrics.items():
             if isinstance(value, (int, float)) and math.isfinite(value):
                 self.tb.add_scalar(f"{kind}/{key}", value, step)
+                if cell:
+                    self.tb.add_scalar(f"{kind}/{cell.strip('/')}/{key}", value, step)
         self.jsonl.write(json.dumps({"step": step, "kind": kind, "time_s": round(time.time(), 3), **metrics}) + "\n")
         self.jsonl.flush()
 

@@ -159,10 +159,12 @@ class RLRun:
                 self.log.log(learner.step, "train", metrics | {"epsilon": learner.epsilon(), "temperature": learner.temperature()} | timing)
         return self.save() if learner.step % self.checkpoint_every == 0 else None
 
-    def end_episode(self, picked: int, seed: int, stream: int = 0) -> None:
-        """Log a finished training episode with its diagnostics."""
+    def end_episode(self, picked: int, seed: int, stream: int = 0, cell: str = "") -> None:
+        """Log a finished training episode with its diagnostics (and the name of its cell,
+        e.g. /host/cell_0, if given: TensorBoard gets a curve per cell too)."""
         stats = self.stats.pop(stream, EpisodeStats())
-        self.log.log(self.learner.step, "episode", {"picked": picked, "seed": seed} | stats.metrics())
+        named = {"cell": cell} if cell else {}
+        self.log.log(self.learner.step, "episode", {"picked": picked, "seed": seed} | stats.metrics() | named)
         self.episodes += 1
 
     def save(self) -> Path:
