@@ -2,8 +2,8 @@
 two machines. The trainer runs in one (`pickcell train --cells 0 --remote-cells 2`), two
 `pickcell cells` commands in the other; with --discovery subnet they find each other, the
 remote policies act with weights that come over DDS, and a cell SIGKILLed and started again
-rejoins; frames go as PNG (lossless). With the localhost default, the other namespace sees
-nothing of the graph."""
+rejoins; frames go as PNG (lossless). Static peers and a discovery server reach the other host
+too. With the localhost default, the other namespace sees nothing of the graph."""
 
 from __future__ import annotations
 
@@ -36,6 +36,24 @@ while time.monotonic() < end:
     rclpy.spin_once(node, timeout_sec=0.2)
     seen |= {name for name, _ in node.get_topic_names_and_types()}
 print(json.dumps(sorted(seen)))
+"""
+
+# Subscribes to a cell's latched robot_description (sent once, at the executor's start) and
+# prints how many characters came: a discovery-server client learns only of the endpoints it
+# needs, so a topic list would not show what it reaches.
+LATCHED_PROBE = """
+import sys, time, rclpy
+from rclpy.qos import DurabilityPolicy, QoSProfile
+from std_msgs.msg import String
+rclpy.init(domain_id=int(sys.argv[1]))
+node = rclpy.create_node("netns_probe")
+got = []
+qos = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+node.create_subscription(String, sys.argv[2], lambda m: got.append(len(m.data)), qos)
+end = time.monotonic() + float(sys.argv[3])
+while not got and time.monotonic() < end:
+    rclpy.spin_once(node, timeout_sec=0.2)
+print(got[0] if got else 0)
 """
 
 
@@ -153,3 +171,37 @@ def test_with_the_localhost_default_the_other_host_sees_nothing_of_the_graph(hos
         stop(cells)
     assert "/b1/cell_0/pick_result" in json.loads(here.stdout)  # the probe can see the graph where it is
     assert not [t for t in json.loads(there.stdout) if t.startswith("/b1/")], there.stdout
+
+
+@pytest.mark.parametrize("how", ["peers", "server"])
+def test_static_peers_and_a_discovery_server_reach_the_other_host(hosts, tmp_path, how):
+    """Cells with --discovery peers:<trainer host> or server:<trainer host>:<port> (a
+    `pickcell discovery-server` there): a node on the trainer's host discovering the same way
+    gets the cell's latched robot_description."""
+    from pickcell import processes
+
+    trainer_host, cell_host = hosts
+    domain = free_domain_id() + (33 if how == "peers" else 34)
+    server = None
+    if how == "server":
+        port = str(11811 + domain)
+        cmd = [*trainer_host.exec, str(BIN / "pickcell"), "discovery-server", "--address", trainer_host.address, "--port", port]
+        server = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        cells_way = probe_way = f"server:{trainer_host.address}:{port}"
+    else:
+        cells_way, probe_way = f"peers:{trainer_host.address}", f"peers:{cell_host.address}"
+    cells = start_cells(cell_host, "b1", domain, tmp_path / "b1", discovery=cells_way)
+    try:
+        wait_for(lambda: (tmp_path / "b1" / "b1_cell_0_policy.log").exists(), 120, "the cells to start", cells)
+        probe = [str(Path(sys.executable)), "-c", LATCHED_PROBE, str(domain), "/b1/cell_0/robot_description", "60"]
+        got = subprocess.run([*trainer_host.exec, *probe], capture_output=True, text=True, env=processes.isolated_env(domain, probe_way))
+    finally:
+        stop(cells)
+        if server is not None:
+            server.terminate()
+            try:
+                server.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                server.kill()
+    assert got.returncode == 0, got.stderr[-2000:]
+    assert int(got.stdout.split()[-1]) > 1000, got.stdout  # the URDF came over the link
