@@ -6,9 +6,11 @@ Each is `pickcell train dql --preset cpu` for --steps environment steps in a fre
 wall times of the run's metrics.jsonl rows, from the first row at or after --from-step (past
 the seed steps and the bring-up) to the last, so start-up is not counted. Rounds alternate
 the three so that drifts in the machine's load fall on all alike; the figure is the median
-over rounds. Target (issue 9): graph with 2 cells >= 1.0x in-process.
+over rounds. Target (issue 9): graph with 2 cells >= 1.0x in-process. ``--kinds`` picks
+others too: graph_2_data is graph_2 with the weights sent over DDS (`--weights-transport
+data`) instead of as a path (issue 11: keep the path form on one host if it is faster).
 
-    .venv/bin/python bench/bench_training.py [--steps 400] [--rounds 2]
+    .venv/bin/python bench/bench_training.py [--steps 400] [--rounds 2] [--kinds in_process graph_2 graph_2_data]
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from pathlib import Path
 
 PICKCELL = Path(sys.executable).with_name("pickcell")
 TARGET_RATIO = 1.0
+KINDS = ("in_process", "graph_1", "graph_2", "graph_2_data")
 
 
 def steps_per_s(metrics: Path, from_step: int) -> float:
@@ -35,12 +38,13 @@ def steps_per_s(metrics: Path, from_step: int) -> float:
 
 
 def train(kind: str, steps: int, folder: Path, domain: int) -> Path:
-    """One training run of ``kind`` (in_process, graph_1, graph_2); its metrics.jsonl."""
+    """One training run of ``kind`` (KINDS); its metrics.jsonl."""
     cmd = [str(PICKCELL), "train", "dql", "--preset", "cpu", "--steps", str(steps), "--out", str(folder / "run")]
     if kind == "in_process":
         cmd += ["--in-process", "--eval-every", "0"]
     else:
         cmd += ["--cells", kind.split("_")[1], "--log-dir", str(folder / "logs")]
+        cmd += ["--weights-transport", "data"] if kind.endswith("_data") else []
     env = os.environ | {"ROS_DOMAIN_ID": str(domain)}
     subprocess.run(cmd, check=True, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     return folder / "run" / "metrics.jsonl"
@@ -52,8 +56,11 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=2)
     parser.add_argument("--from-step", type=int, default=120, help="rates count from this step on (after the 100 seed steps)")
     parser.add_argument("--keep", type=Path, default=None, help="keep the runs (metrics, node logs) in this folder")
+    parser.add_argument("--kinds", nargs="+", choices=KINDS, default=list(KINDS[:3]), help="in_process first: the others' baseline")
     args = parser.parse_args()
-    kinds = ("in_process", "graph_1", "graph_2")
+    kinds = tuple(args.kinds)
+    if kinds[0] != "in_process":
+        parser.error("--kinds must start with in_process (the baseline)")
     rates: dict[str, list[float]] = {k: [] for k in kinds}
     with tempfile.TemporaryDirectory() as scratch:
         tmp = args.keep or scratch
@@ -72,7 +79,7 @@ def main() -> None:
         "steps_per_s_median": median,
         "ratio_to_in_process": ratio,
         "target_ratio_graph_2": TARGET_RATIO,
-        "target_met": ratio["graph_2"] >= TARGET_RATIO,
+        "target_met": ratio["graph_2"] >= TARGET_RATIO if "graph_2" in ratio else None,
     }
     print(json.dumps(result))
 

@@ -171,7 +171,7 @@ def run(
     on_result: Callable[[int, PickResult], None] | None = None,
 ) -> None:
     """Start the graph, run ``episodes`` episodes on every cell, report each summary, stop."""
-    init_ros(graph.domain_id)
+    init_ros(graph.domain_id, discovery=graph.discovery)
     driver = Driver(graph.cells)
     try:
         graph.start()

@@ -11,6 +11,7 @@ The venv's stand-in for what `ros2 launch pickcell cell.launch.py` does on a ROS
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -57,7 +58,7 @@ def discovery_variables(spec: str) -> dict[str, str]:
         return {"ROS_AUTOMATIC_DISCOVERY_RANGE": kind.upper()}
     if kind == "peers" and rest:
         peers = rest.split(",")
-        if all(peers) and all(set(h) <= set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789.-:") for h in peers):
+        if all(re.fullmatch(r"[A-Za-z0-9.:-]+", host) for host in peers):  # host names, IPv4 or IPv6 addresses
             return {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_STATIC_PEERS": ";".join(peers)}
     if kind == "server":
         host, _, port = rest.rpartition(":")
