@@ -18,7 +18,6 @@ span as the rate, per cell. Target (issue 11): remote >= 0.9x local.
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import signal
@@ -30,7 +29,7 @@ import threading
 import time
 from pathlib import Path
 
-from bench_training import steps_per_s
+from bench_training import run_options, steps_per_s
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
 import netns
@@ -91,12 +90,7 @@ def run(kind: str, steps: int, from_step: int, folder: Path, domain: int, traine
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=400)
-    parser.add_argument("--rounds", type=int, default=2)
-    parser.add_argument("--from-step", type=int, default=120, help="rates count from this step on (after the 100 seed steps)")
-    parser.add_argument("--keep", type=Path, default=None, help="keep the runs (metrics, node logs) in this folder")
-    args = parser.parse_args()
+    args = run_options(__doc__.splitlines()[0]).parse_args()
     reason = netns.unavailable()
     if reason:
         sys.exit(f"bench_remote needs two network namespaces: {reason}")

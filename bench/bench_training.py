@@ -50,12 +50,18 @@ def train(kind: str, steps: int, folder: Path, domain: int) -> Path:
     return folder / "run" / "metrics.jsonl"
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def run_options(description: str) -> argparse.ArgumentParser:
+    """The options of a bench of training runs (this one's, bench_remote's)."""
+    parser = argparse.ArgumentParser(description=description)
     parser.add_argument("--steps", type=int, default=400)
     parser.add_argument("--rounds", type=int, default=2)
     parser.add_argument("--from-step", type=int, default=120, help="rates count from this step on (after the 100 seed steps)")
     parser.add_argument("--keep", type=Path, default=None, help="keep the runs (metrics, node logs) in this folder")
+    return parser
+
+
+def main() -> None:
+    parser = run_options(__doc__.splitlines()[0])
     parser.add_argument("--kinds", nargs="+", choices=KINDS, default=list(KINDS[:3]), help="in_process first: the others' baseline")
     args = parser.parse_args()
     kinds = tuple(args.kinds)
