@@ -76,7 +76,10 @@ PARAMS = (
     FRAME_PREFIX,
 )
 RESULT_TIMEOUT_S = 30  # a finished goal's result stays this long for a client to fetch
-STATE_DEPTH = 1000  # joint_states and tf messages a publisher keeps for a slow reader
+# joint_states and tf messages a publisher keeps for a slow reader: more than an episode sends
+# at 30 Hz (≈ 42 x 900 / 8 ≈ 4700), so that a recorder starved of CPU loses none (at 1000 one
+# lost a message under load)
+STATE_DEPTH = 10_000
 DEPTH_FRAMES_KEPT = 4  # the newest depth frames received, by stamp: the rendered one is among them
 
 

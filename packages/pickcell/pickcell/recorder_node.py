@@ -45,7 +45,10 @@ PARAMS = (
     Param("close_delay_s", 1.0, "After an episode ends, wait this long for its last messages, s", 0.0, 60.0),
 )
 PENDING_NS = 2_000_000_000
-SUBSCRIPTION_DEPTH = 1000  # a burst of an attempt's joint_states and tf (physics outruns real time) waits for the writer
+SUBSCRIPTION_DEPTH = 1000  # a burst of an attempt's messages (physics outruns real time) waits for the writer
+# joint_states and tf: an episode's worth (the executor's STATE_DEPTH), so that a recorder
+# starved of CPU loses none of a burst (at 1000 one was lost under load)
+STATE_TOPIC_DEPTH = 10_000
 
 
 class RecorderNode(Node):
@@ -88,7 +91,7 @@ class RecorderNode(Node):
             best_effort = any(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for i in publishers)
             latched = all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in publishers) and publishers
             qos = QoSProfile(
-                depth=SUBSCRIPTION_DEPTH,
+                depth=STATE_TOPIC_DEPTH if topic.rsplit("/", 1)[-1] in ("joint_states", "tf") else SUBSCRIPTION_DEPTH,
                 reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
                 durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
             )
