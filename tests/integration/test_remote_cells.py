@@ -57,6 +57,12 @@ print(got[0] if got else 0)
 """
 
 
+def netns_domain(offset: int) -> int:
+    """A ROS domain for a graph inside the test's namespaces (1-134: within ROS's 0-232 for any
+    pid; no graph outside the namespaces can reach it there)."""
+    return free_domain_id() - 100 + offset
+
+
 @pytest.fixture
 def hosts():
     reason = netns.unavailable()
@@ -116,7 +122,7 @@ def test_trainer_learns_from_two_cells_on_another_host_and_a_killed_cell_rejoins
     a cell SIGKILLed (command and nodes) and started again gets weights and plays again, the
     run completes with every episode's seed learned from once, by cells named by their host."""
     trainer_host, cell_host = hosts
-    domain = free_domain_id() + 31
+    domain = netns_domain(31)
     b1 = start_cells(cell_host, "b1", domain, tmp_path / "b1")
     b2 = start_cells(cell_host, "b2", domain, tmp_path / "b2")
     out = tmp_path / "run"
@@ -157,7 +163,7 @@ def test_with_the_localhost_default_the_other_host_sees_nothing_of_the_graph(hos
     """Cells with the default discovery: a probe on the other host, listening on the subnet,
     sees none of their topics (one on their own host does)."""
     trainer_host, cell_host = hosts
-    domain = free_domain_id() + 32
+    domain = netns_domain(32)
     cells = start_cells(cell_host, "b1", domain, tmp_path / "b1", discovery="localhost")
     probe = [str(Path(sys.executable)), "-c", PROBE, str(domain), "8"]
     try:
@@ -181,7 +187,7 @@ def test_static_peers_and_a_discovery_server_reach_the_other_host(hosts, tmp_pat
     from pickcell import processes
 
     trainer_host, cell_host = hosts
-    domain = free_domain_id() + (33 if how == "peers" else 34)
+    domain = netns_domain(33 if how == "peers" else 34)
     server = None
     if how == "server":
         port = str(11811 + domain)
