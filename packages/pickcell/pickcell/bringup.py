@@ -260,8 +260,8 @@ def train(graph: Graph, trainer_args: list[str], out_dir: Path, discriminator: b
     """Run the trainer node over ``graph``'s cells: start the trainer, and once it has
     written its first weights (out_dir/actor.safetensors) the discriminator (ursfo) and
     the cells with policy nodes acting on them; wait until the trainer exits; stop all.
-    With no cells (bc, or cells elsewhere only), the trainer (and discriminator) alone. The trainer's exit code (its progress bar and
-    errors go to our stderr)."""
+    With no cells (bc, or cells elsewhere only), the trainer (and discriminator) alone.
+    The trainer's exit code (its progress bar and errors go to our stderr)."""
     actor = Path(out_dir) / "actor.json"  # written after the weights
     actor.unlink(missing_ok=True)
     try:

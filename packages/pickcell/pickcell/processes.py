@@ -28,10 +28,6 @@ STOP_GRACE_S = 5.0
 # Discovery on localhost answers within this: a participant announces itself every 3 s, and
 # one that joins a domain where others came and went can wait for that (measured: 3.0 s).
 DOMAIN_LISTEN_S = 3.5
-DISCOVERY_HELP = (
-    "localhost (this host only: the default), subnet (multicast on the local networks), peers:HOST,... (static peers, "
-    "and this host), server:HOST:PORT (a Fast DDS discovery server, e.g. `pickcell discovery-server`)"
-)
 DISCOVERY_VARIABLES = ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_STATIC_PEERS", "ROS_DISCOVERY_SERVER")
 
 
@@ -50,7 +46,7 @@ def params_dir() -> Path:
 
 
 def discovery_variables(spec: str) -> dict[str, str]:
-    """The ROS 2 Jazzy / Fast DDS environment of a discovery spec (DISCOVERY_HELP): localhost
+    """The ROS 2 Jazzy / Fast DDS environment of a discovery spec (cli_support.DISCOVERY_HELP): localhost
     and subnet set ROS_AUTOMATIC_DISCOVERY_RANGE; peers:H1,H2 adds ROS_STATIC_PEERS to
     localhost; server:HOST:PORT sets ROS_DISCOVERY_SERVER. ValueError for anything else."""
     kind, _, rest = spec.partition(":")
@@ -64,7 +60,7 @@ def discovery_variables(spec: str) -> dict[str, str]:
         host, _, port = rest.rpartition(":")
         if host and port.isdigit() and 0 < int(port) < 65536:
             return {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET", "ROS_DISCOVERY_SERVER": f"{host}:{port}"}
-    raise ValueError(f"discovery must be one of {DISCOVERY_HELP}; got {spec!r}")
+    raise ValueError(f"discovery must be one of localhost, subnet, peers:HOST[,HOST...], server:HOST:PORT; got {spec!r}")
 
 
 def isolated_env(domain_id: int, discovery: str = "localhost") -> dict[str, str]:
@@ -156,7 +152,7 @@ class Graph:
     restarts: int = 0  # a cell node that dies is started again up to this many times (0: a death ends the run)
     restarted: list[NodeProcess] = field(default_factory=list)  # started again since the driver last took them
     sim_time: bool = False  # every cell node runs on its cell's simulated clock (use_sim_time)
-    discovery: str = "localhost"  # how its nodes find others (DISCOVERY_HELP)
+    discovery: str = "localhost"  # how its nodes find others (cli_support.DISCOVERY_HELP)
     host: str = ""  # cells in /<host>/cell_i, frames <host>/cell_i/... (unique across hosts); '': /cell_i
 
     def __post_init__(self) -> None:
