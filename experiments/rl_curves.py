@@ -31,6 +31,7 @@ import os
 import statistics
 import subprocess
 import sys
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -221,6 +222,27 @@ def plot(runs: dict, random: dict, path: Path) -> None:
     fig.savefig(path, dpi=120)
 
 
+def run_jobs(
+    script: Path, jobs: list[tuple[str, int]], folder: Callable[[str, int], Path], workers: int, extra: tuple[str, ...] = ()
+) -> bool:
+    """Run ``script --one VARIANT SEED [extra]`` for every job, ``workers`` side by side (one
+    core and one torch thread each), each appending to <its run folder's parent>/seed<k>.log;
+    True if all ended well."""
+    env = os.environ | {"OMP_NUM_THREADS": "1"}
+
+    def launch(job: tuple[str, int]) -> int:
+        log = folder(*job).parent / f"seed{job[1]}.log"
+        log.parent.mkdir(parents=True, exist_ok=True)
+        with log.open("a") as out:
+            cmd = [sys.executable, str(script), "--one", job[0], str(job[1]), *extra]
+            code = subprocess.run(cmd, stdout=out, stderr=subprocess.STDOUT, env=env, check=False).returncode
+        print(f"{job[0]} seed {job[1]}: {'done' if code == 0 else f'exit {code}, see {log}'}", flush=True)
+        return code
+
+    with ThreadPoolExecutor(workers) as pool:
+        return not any(pool.map(launch, jobs))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument(
@@ -240,23 +262,8 @@ def main() -> None:
         torch.set_num_threads(1)
         train_one(args.one[0], int(args.one[1]))
         return
-    if not args.report:
-        env = os.environ | {"OMP_NUM_THREADS": "1"}
-        jobs = [(v, s) for s in args.seeds for v in args.variants]
-
-        def launch(job: tuple[str, int]) -> int:
-            log = run_dir(*job).parent / f"seed{job[1]}.log"
-            log.parent.mkdir(parents=True, exist_ok=True)
-            with log.open("a") as out:
-                cmd = [sys.executable, __file__, "--one", job[0], str(job[1])]
-                code = subprocess.run(cmd, stdout=out, stderr=subprocess.STDOUT, env=env, check=False).returncode
-            print(f"{job[0]} seed {job[1]}: {'done' if code == 0 else f'exit {code}, see {log}'}", flush=True)
-            return code
-
-        with ThreadPoolExecutor(args.jobs) as pool:
-            codes = list(pool.map(launch, jobs))
-        if any(codes):
-            sys.exit(1)
+    if not args.report and not run_jobs(Path(__file__), [(v, s) for s in args.seeds for v in args.variants], run_dir, args.jobs):
+        sys.exit(1)
     report(args.seeds)
 
 

@@ -1,4 +1,6 @@
-# Parameters of the expert node (the scripted policy as an actor): none; it reads the
-# image size and intrinsics from the camera's camera_info.
+# Parameters of the expert node (the scripted policy as an actor); it reads the image size
+# and intrinsics from the camera's camera_info.
 /**/expert:
-  ros__parameters: {}
+  ros__parameters:
+    camera_node: camera                     # frames and camera_info only from this node (in the cell's namespace, or /absolute; empty: any)
+    executor_node: executor                 # episode events only from this node (in the cell's namespace, or /absolute; empty: any)

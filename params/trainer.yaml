@@ -20,6 +20,7 @@
     seed_steps: 100                         # Uniformly random picks before the first update
     update_every: 2                         # Environment steps per update
     failure: discard                        # Failure rule of the cells (their executors' parameter), kept in the checkpoints
+    mask: none                              # Pixels the cells' policies may pick (their policy nodes' parameter), kept in the checkpoints
     critic: clipped_double_q                # clipped_double_q (public code) or double_dqn (van Hasselt)
     exploration: boltzmann                  # boltzmann (softmax of Q / temperature) or epsilon (-greedy)
     temperature: 1.0                        # boltzmann: temperature
@@ -40,8 +41,10 @@
     checkpoint_every: 10000                 # Steps between checkpoints
     keep_checkpoints: 0                     # Checkpoints kept in out_dir, the newest (0: every one)
     stall_timeout_s: 30.0                   # A playing cell that shows nothing for this long starts its episode over, s
+    cells_wait_s: 600.0                     # How long the run waits for the cells asked for (later: any cell) before it gives up, s
     image_transport: raw                    # colour frames from the cells: raw (sensor_msgs/Image) or compressed (PNG, their .../compressed topic)
     weights_transport: path                 # how weights reach the policy nodes: path (a file on this host) or data (over DDS)
+    weights_key: ""                         # data: file of the key shared with the policy nodes, to sign the weights with (empty: unsigned)
     sync_every: 50                          # Steps between weight announcements to the policy (and discriminator) nodes
     torch_threads: 0                        # torch intra-op threads of the learner (0: every core; cells overlap its updates)
     share_cores: true                       # dql/ursfo: the learner takes one torch thread fewer for each cell that is playing

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import zlib
 
 import cv2
 import numpy as np
@@ -84,8 +85,15 @@ def test_png_frames_carry_the_same_pixels_and_anything_else_is_refused_before_de
             compressed_array(msg, 64)
     good = compressed_msg(rgb, Header()).data
     msg.data = bytes(good[:200])  # a truncated PNG whose header says 64x64
-    with pytest.raises(ValueError, match="does not decode"):
+    with pytest.raises(ValueError, match="inflate to -1 bytes"):
         compressed_array(msg, 64)
-    _, grey = cv2.imencode(".png", np.zeros((64, 64), np.uint8))
-    msg.data = grey.tobytes()  # one channel: decoded as colour by OpenCV, so accepted as 64x64x3 zeros
-    assert compressed_array(msg, 64).shape == (64, 64, 3)
+    for grey in (np.zeros((64, 64), np.uint8), np.zeros((64, 64), np.uint16)):  # OpenCV would decode them as colour
+        msg.data = cv2.imencode(".png", grey)[1].tobytes()
+        with pytest.raises(ValueError, match="not a plain 8-bit RGB PNG"):
+            compressed_array(msg, 64)
+    forged = bytearray(bomb.data)  # a 1024 px body under a 64 px header (with its CRC): refused before decoding
+    forged[16:24] = (64).to_bytes(4, "big") * 2
+    forged[29:33] = zlib.crc32(bytes(forged[12:29])).to_bytes(4, "big")
+    msg.data = bytes(forged)
+    with pytest.raises(ValueError, match=f"inflate to {64 * (1 + 3 * 64) + 1} bytes"):
+        compressed_array(msg, 64)

@@ -30,6 +30,49 @@ def test_launch_file_starts_every_cell_node_with_its_params():
         assert (ROOT / "install/pickcell/lib/pickcell" / name).is_file()  # where `ros2 run` looks
 
 
+def test_the_launch_file_refuses_a_policy_without_weights_and_respawns_within_a_budget(tmp_path):
+    """actor:=policy with no checkpoint (and no await_weights:=true), or a checkpoint that is not
+    there: refused at launch with the reason, by an OpaqueFunction visited after the arguments
+    and before any node; every node respawns RESPAWNS times at most, `pickcell up`'s default.
+    (launch is not on the package index: its substitution is read here from a dict.)"""
+    import inspect
+
+    from pickcell.cell_nodes import RESPAWNS, launch_refusal
+    from pickcell.cli import up
+
+    ckpt = tmp_path / "step_1.safetensors"
+    ckpt.write_bytes(b"")
+    assert "needs checkpoint:=PATH" in launch_refusal("policy", "", "false") and "await_weights:=true" in launch_refusal("policy", "", "")
+    assert "no such checkpoint file" in launch_refusal("policy", str(tmp_path / "nope.safetensors"), "false")
+    for accepted in (("policy", "", "true"), ("policy", str(ckpt), "false"), ("expert", "", "false")):
+        assert launch_refusal(*accepted) == ""
+    source = (ROOT / "packages/pickcell/launch/cell.launch.py").read_text()
+    tree = ast.parse(source)
+    refuse = next(n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == "_refuse_an_actor_without_weights")
+
+    class LaunchConfiguration:
+        def __init__(self, name: str) -> None:
+            self.name = name
+
+        def perform(self, context: dict) -> str:
+            return context[self.name]
+
+    scope = {"LaunchConfiguration": LaunchConfiguration, "launch_refusal": launch_refusal}
+    exec(compile(ast.Module([refuse], []), "cell.launch.py", "exec"), scope)
+    with pytest.raises(RuntimeError, match=r"actor:=policy needs checkpoint:=PATH .* or await_weights:=true"):
+        scope[refuse.name]({"actor": "policy", "checkpoint": "", "await_weights": "false"})
+    assert scope[refuse.name]({"actor": "policy", "checkpoint": "", "await_weights": "true"}) == []
+    generate = next(n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == "generate_launch_description")
+    entries = generate.body[-1].value.args[0].elts  # return LaunchDescription([...])
+    kinds = [ast.unparse(e.func if isinstance(e, ast.Call) else e) for e in entries]
+    assert kinds[-2:] == ["OpaqueFunction", "*nodes"] and set(kinds[:-2]) == {"DeclareLaunchArgument"}
+    assert ast.unparse(entries[-2]) == f"OpaqueFunction(function={refuse.name})"
+    node_call = next(n for n in ast.walk(tree) if isinstance(n, ast.Call) and ast.unparse(n.func) == "Node")
+    retries = {k.arg: ast.unparse(k.value) for k in node_call.keywords}
+    assert retries["respawn"] == "True" and retries["respawn_max_retries"] == "RESPAWNS"
+    assert inspect.signature(up).parameters["restarts"].default == RESPAWNS
+
+
 @pytest.mark.parametrize("node", NODES)
 def test_params_file_sets_exactly_the_declared_parameters(node):
     module = __import__(f"pickcell.{node}_node", fromlist=["PARAMS"])

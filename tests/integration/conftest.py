@@ -40,6 +40,15 @@ def graph(tmp_path_factory):
     rclpy.try_shutdown()
 
 
+@pytest.fixture
+def twin_camera(graph):
+    """A node named like the cell's camera (a second graph's, or a stale one): the actors take
+    its frames as their camera's, so what they refuse of them is refused for what it is."""
+    node = Node("camera", namespace="/cell_0", start_parameter_services=False)  # (the real camera answers for its name)
+    yield node
+    node.destroy_node()
+
+
 def spin_until(node: Node, condition, timeout_s: float = 60.0, graph=None) -> None:
     """Spin ``node`` until ``condition()``; fail after ``timeout_s`` (a hung graph)."""
     deadline = time.monotonic() + timeout_s
@@ -53,12 +62,13 @@ def spin_until(node: Node, condition, timeout_s: float = 60.0, graph=None) -> No
 def check_parameter_sets(probe: Node, node: str, runtime: set[str]) -> set[str]:
     """Set every declared parameter of ``node`` (a full name) to the value it has: those in
     ``runtime`` must be accepted, every other one refused as read-only or fixed at
-    start-up. The names of the parameters tried."""
+    start-up (use_sim_time too: rclpy declares it on every node). The names of the
+    parameters tried."""
     client = AsyncParameterClient(probe, node)
     spin_until(probe, client.services_are_ready)
     listed = client.list_parameters()
     spin_until(probe, listed.done)
-    names = sorted(set(listed.result().result.names) - {"use_sim_time"})
+    names = sorted(listed.result().result.names)
     got = client.get_parameters(names)
     spin_until(probe, got.done)
     values = [Parameter.from_parameter_msg(ParameterMsg(name=n, value=v)) for n, v in zip(names, got.result().values, strict=True)]

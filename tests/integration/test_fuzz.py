@@ -120,7 +120,7 @@ def _in_batches(probe, g, client, requests: list) -> list:
     return answers
 
 
-def test_a_cell_survives_a_fuzzing_client_and_then_scores_as_before(graph):
+def test_a_cell_survives_a_fuzzing_client_and_then_scores_as_before(graph, twin_camera):
     g, probe = graph
     executor, expert, reward = g.find(0, "executor"), g.find(0, "expert"), g.find(0, "reward")
     results: list[PickResult] = []
@@ -166,9 +166,10 @@ def test_a_cell_survives_a_fuzzing_client_and_then_scores_as_before(graph):
     finally:
         os.kill(expert.popen.pid, signal.SIGCONT)
 
-    # 300 bad images and the poison messages while the expert plays the episode
+    # 300 bad images (from a node named like the camera: the actor's checks see them) and the
+    # poison messages while the expert plays the episode
     pubs = {
-        part: probe.create_publisher(Image, f"{NS}/camera/{part}/image_raw", qos_profile_sensor_data)
+        part: twin_camera.create_publisher(Image, f"{NS}/camera/{part}/image_raw", qos_profile_sensor_data)
         for part in ("color", "depth", "segmentation")
     }
     poses = probe.create_publisher(ParcelPoses, f"{NS}/parcel_poses", 5)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import subprocess
 import time
@@ -20,16 +21,20 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import String
 
 from pickcell import discriminator_node, policy_node, processes, trainer_node
-from pickcell.qos import LATCHED, WEIGHTS_DATA
+from pickcell.conversions import image_array
+from pickcell.qos import LATCHED, RESULTS, WEIGHTS_DATA
 from pickcell.weights import weights_messages
 from pickcell_core.data.bags import BagWriter, pickcell_typestore
 from pickcell_core.data.demos import COLOR_TOPIC, demonstrations, episode_bags, expert_observations, expert_pairs
 from pickcell_core.episode import run_episode
+from pickcell_core.learning import checkpoint
+from pickcell_core.learning.dql import DQL, DQLConfig
 from pickcell_core.learning.evaluate import EVAL_FIRST_SEED
+from pickcell_core.learning.mask import observation_mask
 from pickcell_core.learning.replay import ReplayBuffer
 from pickcell_core.learning.ursfo import URSfO, URSfOConfig
 from pickcell_core.sim.cell import PickingCell
-from pickcell_interfaces.msg import Weights
+from pickcell_interfaces.msg import PickResult, Weights
 from pickcell_interfaces.srv import ResetScene
 
 from .conftest import BIN, check_parameter_sets, free_domain_id, spin_until
@@ -153,7 +158,8 @@ def test_policy_node_publishes_its_q_map_and_takes_new_weights_without_a_restart
         odd[0].chunks = 0
         for m in (*wrong, *cut, odd[0]):
             data.publish(m)
-        spin_until(probe, lambda: log.read_text().count("kept the current weights: policy/weights_data") >= 3, graph=g)
+        refused = lambda: max(map(int, re.findall(r"weights data: (\d+) refused so far", log.read_text())), default=0)  # noqa: E731
+        spin_until(probe, lambda: refused() >= 3, graph=g)  # (refusals are logged rate-limited, then counted in a summary)
         assert "loaded weights of step 50" not in log.read_text()
         acted = len(heat)
         future = reset.call_async(ResetScene.Request(seed=EVAL_FIRST_SEED + 10, mode="side"))
@@ -169,8 +175,72 @@ def test_policy_node_publishes_its_q_map_and_takes_new_weights_without_a_restart
         rclpy.try_shutdown()
 
 
-def test_policy_node_refuses_to_start_without_a_usable_checkpoint(tmp_path):
-    for args, message in (([], "needs parameter 'checkpoint'"), (["-p", f"checkpoint:={tmp_path / 'nope.safetensors'}"], "does not exist")):
+def _dql_actor(folder: Path, obs_size: int, meta: dict | None = None) -> Path:
+    """An untrained DQL actor checkpoint (width 0.25) as the trainer writes it, for ``obs_size`` px frames."""
+    tensors, actor_meta = DQL(DQLConfig(width=0.25), torch.device("cpu")).actor_state()
+    return checkpoint.save(folder / "actor", tensors, actor_meta | {"obs_size": obs_size} | (meta or {}))
+
+
+def test_policy_node_with_the_workspace_mask_picks_only_inside_the_workspace_on_a_real_cell(tmp_path):
+    """epsilon 1.0: every pick is a uniformly random pixel of its frame's mask (the node's, from
+    the depth and the camera_info's intrinsics, 64 px; here recomputed with the core's camera
+    model), none out of the workspace; only a frame with no pixel in the workspace (the parcels
+    left all in its bottom 14 cm) is picked unmasked and refused. Unmasked, ~75 % of such picks
+    are out of the workspace. A policy node given no mask takes its checkpoint's (as under
+    `pickcell up --checkpoint`)."""
+    domain = free_domain_id() + 23
+    plain = _dql_actor(tmp_path / "plain", 64)  # no mask in its meta: only the parameter masks
+    learned = _dql_actor(tmp_path / "learned", 64, {"mask": "workspace"})
+    policy = ["-p", f"checkpoint:={plain}", "-p", "mask:=workspace", "-p", "epsilon:=1.0", "-p", "seed:=3"]
+    node_args = {"camera": ["-p", "obs_size:=64"], "executor": ["-p", "state_rate_hz:=0.0"], "policy": policy}
+    g = processes.Graph(cells=1, actor="policy", node_args=node_args, domain_id=domain, log_dir=tmp_path / "logs")
+    rclpy.init(args=None, domain_id=domain)
+    probe = Node("probe")
+    other_log = tmp_path / "other_policy.log"
+    with open(other_log, "w") as out:  # in /other, no cell: it only starts
+        cmd = [str(BIN / "policy"), "--ros-args", "-r", "__ns:=/other", "-p", f"checkpoint:={learned}"]
+        other = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, env=processes.isolated_env(domain))
+    try:
+        g.start()
+        results: list[PickResult] = []
+        depths: dict[tuple[int, int], np.ndarray] = {}  # frame stamp -> depth, m
+        probe.create_subscription(PickResult, f"{NS}/pick_result", results.append, RESULTS)
+
+        def on_depth(msg: Image) -> None:
+            depths[(msg.header.stamp.sec, msg.header.stamp.nanosec)] = image_array(msg, "32FC1", 64)
+
+        probe.create_subscription(Image, f"{NS}/camera/depth/image_raw", on_depth, qos_profile_sensor_data)
+        reset = probe.create_client(ResetScene, f"{NS}/reset_scene")
+        spin_until(probe, lambda: reset.service_is_ready() and probe.count_publishers(f"{NS}/camera/depth/image_raw") >= 1, graph=g)
+        future = reset.call_async(ResetScene.Request(seed=EVAL_FIRST_SEED + 11, mode="side"))
+        spin_until(probe, lambda: future.done() and any(r.done for r in results), timeout_s=120.0, graph=g)
+        masked, unmasked = [], []  # (outcome, in the mask) of the picks on frames with / without a pixel in the workspace
+        for r in results:
+            depth = depths.get((r.frame_stamp.sec, r.frame_stamp.nanosec))
+            if depth is not None:
+                mask = observation_mask(depth)
+                (masked if mask.any() else unmasked).append((r.outcome, bool(mask[r.row, r.col])))
+        assert len(masked) >= 20 and all(inside for _, inside in masked), masked
+        assert PickResult.OUT_OF_WORKSPACE not in [outcome for outcome, _ in masked], masked
+        assert all(outcome == PickResult.OUT_OF_WORKSPACE for outcome, _ in unmasked), unmasked
+        assert "mask: workspace (its parameter)" in g.find(0, "policy").log_path.read_text()
+        spin_until(probe, lambda: "mask: workspace (the checkpoint's)" in other_log.read_text(), graph=g)
+    finally:
+        other.terminate()
+        other.wait(timeout=30)
+        g.stop()
+        probe.destroy_node()
+        rclpy.try_shutdown()
+
+
+def test_policy_node_refuses_to_start_without_a_usable_checkpoint_or_mask(tmp_path):
+    walls = _dql_actor(tmp_path / "walls", 64, {"mask": "walls"})
+    for args, message in (
+        ([], "needs parameter 'checkpoint'"),
+        (["-p", f"checkpoint:={tmp_path / 'nope.safetensors'}"], "does not exist"),
+        (["-p", "mask:=walls"], "parameter 'mask' of node 'policy' is 'walls'; it must be one of ['', 'none', 'workspace']"),
+        (["-p", f"checkpoint:={walls}"], "got 'walls' (the checkpoint's)"),
+    ):
         proc = subprocess.run(
             [str(BIN / "policy"), "--ros-args", *args],
             capture_output=True,
@@ -252,7 +322,8 @@ def ursfo_run(bc_checkpoint, tmp_path_factory):
     """A short ursfo run through the node graph (2 cells): its output folder, its log folder and the process."""
     tmp = tmp_path_factory.mktemp("ursfo")
     args = ["train", "ursfo", "--expert-obs", str(bc_checkpoint[2]), "--steps", "24", "--width", "0.25", "--batch", "4"]
-    args += ["--seed-steps", "6", "--lambda2", "v2", "--lambda2-horizon", "1000", "--checkpoint-every", "12", "--cells", "2"]
+    args += ["--seed-steps", "6", "--lambda1", "0.5", "--lambda2", "v2", "--lambda2-horizon", "1000", "--checkpoint-every", "12"]
+    args += ["--cells", "2"]
     return tmp / "run", tmp / "logs", _run([*args, "--out", str(tmp / "run"), "--log-dir", str(tmp / "logs")], 7)
 
 
@@ -266,8 +337,8 @@ def test_ursfo_through_the_node_graph_trainer_policy_reward_and_discriminator(ur
     rewards = [r for r in rows if r["kind"] == "reward"]
     assert len(rewards) >= 12  # the trainer asked the cells' reward nodes (the last answers may come after it stops)
     assert any(r["style"] > 0.0 for r in rewards)  # ... which asked the discriminator node
-    for r in rewards:  # r_tot = lambda1 * f + lambda2 * style, lambda2 near 2 early in v2
-        assert r["total"] == pytest.approx(r["task"] + 2.0 * r["style"], abs=0.1)
+    for r in rewards:  # r_tot = lambda1 * f + lambda2 * style, lambda1 0.5 sent by the trainer, lambda2 near 2 early in v2
+        assert r["total"] == pytest.approx(0.5 * r["task"] + 2.0 * r["style"], abs=0.1)
     assert {"trainer.log", "discriminator.log", "cell_0_policy.log", "cell_1_policy.log"} <= {p.name for p in logs.iterdir()}
     assert "loaded weights of step" in (logs / "cell_1_policy.log").read_text()
 
@@ -289,3 +360,24 @@ def test_every_parameter_of_the_trainer_and_the_discriminator_is_fixed_at_start_
         g.stop()
         probe.destroy_node()
         rclpy.try_shutdown()
+
+
+def test_bco_through_the_node_graph_two_cells_label_the_expert_frames_and_act_with_the_clone(bc_checkpoint, tmp_path):
+    """`pickcell train bco` through the graph: the trainer learns the inverse model from two
+    cells' transitions, labels the expert's frames (colour only) and the cells' policy nodes
+    act with the cloned policy's weights."""
+    args = ["train", "bco", "--expert-obs", str(bc_checkpoint[2]), "--steps", "24", "--width", "0.25", "--batch", "4"]
+    args += ["--seed-steps", "6", "--relabel-every", "5", "--checkpoint-every", "12", "--cells", "2", "--mask", "workspace"]
+    proc = _run([*args, "--out", str(tmp_path / "run"), "--log-dir", str(tmp_path / "logs")], 8)
+    assert "bco:" in proc.stderr  # the trainer's progress bar
+    out = tmp_path / "run"
+    assert sorted(p.name for p in out.glob("step_*.json")) == ["step_00000012.json", "step_00000024.json"]
+    meta = json.loads((out / "step_00000024.json").read_text())
+    assert meta["algorithm"] == "bco" and meta["inverse"]["in_channels"] == 6 and meta["config"]["relabel_every"] == 5
+    assert meta["mask"] == "workspace"  # as in-process training records it
+    rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
+    assert any("inverse_examples" in r and "policy_loss" in r for r in rows if r["kind"] == "train")
+    assert (out / "replay.safetensors").is_file()
+    assert "loaded weights of step" in (tmp_path / "logs" / "cell_1_policy.log").read_text()
+    for c in (0, 1):
+        assert "mask: workspace (its parameter)" in (tmp_path / "logs" / f"cell_{c}_policy.log").read_text()

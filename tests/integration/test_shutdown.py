@@ -20,7 +20,7 @@ from rclpy.node import Node
 
 from pickcell import processes
 from pickcell.qos import RESULTS
-from pickcell_core.data.bags import is_complete, pickcell_typestore, read_messages
+from pickcell_core.data.bags import is_complete, is_repair_leftover, pickcell_typestore, read_messages
 from pickcell_core.episode import run_episode
 from pickcell_core.learning import checkpoint
 from pickcell_core.sim.cell import PickingCell
@@ -52,7 +52,9 @@ def test_recorder_closes_its_bag_within_2s_of_a_signal_marked_incomplete(tmp_pat
         )
         future = client.call_async(ResetScene.Request(seed=2, mode="side"))
         picks = 5 if sig != signal.SIGKILL else 20  # a killed writer leaves its whole chunks (1 MB: ~13 frames)
-        spin_until(probe, lambda: future.done() and len(results) >= picks, 180, graph)
+        # the signal once the probe saw two results more than the bag must hold: the recorder, busy
+        # writing frames, can be a result or two behind the probe (3 of 5 seen, once, in a full suite)
+        spin_until(probe, lambda: future.done() and len(results) >= picks + 2, 180, graph)
         recorder = graph.find(0, "recorder")
         start = time.monotonic()
         recorder.popen.send_signal(sig)
@@ -68,8 +70,10 @@ def test_recorder_closes_its_bag_within_2s_of_a_signal_marked_incomplete(tmp_pat
         store = pickcell_typestore([ROOT / "msgs_schema" / "pickcell_interfaces" / "msg"])
         topics = [t for t, _, _ in read_messages(bag, store)]  # a readable bag
         # all that reached the recorder before the signal (the last result may still be on its way; a
-        # killed writer loses the chunk it had not written yet)
-        least = (4, 5) if sig != signal.SIGKILL else (1, 10)
+        # killed writer loses the chunk it had not written yet). Frames go best effort (the camera's
+        # sensor-data QoS, which the recorder matches): under load one can be lost on the way, as to
+        # `ros2 bag record` (a bag held 4 frames beside its 5 results once)
+        least = (4, 3) if sig != signal.SIGKILL else (1, 10)
         assert topics.count("/cell_0/pick_result") >= least[0] and topics.count("/cell_0/camera/color/image_raw") >= least[1]
     finally:
         graph.stop()
@@ -78,8 +82,9 @@ def test_recorder_closes_its_bag_within_2s_of_a_signal_marked_incomplete(tmp_pat
 
 
 def test_ctrl_c_stops_pickcell_up_and_every_node(tmp_path):
+    domain = free_domain_id() + 20
     proc = subprocess.Popen(
-        [str(BIN / "pickcell"), "up", "--episodes", "5", "--log-dir", str(tmp_path), "--domain-id", str(free_domain_id() + 20)],
+        [str(BIN / "pickcell"), "up", "--episodes", "5", "--log-dir", str(tmp_path), "--domain-id", str(domain)],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -91,7 +96,8 @@ def test_ctrl_c_stops_pickcell_up_and_every_node(tmp_path):
     assert proc.returncode == 130 and "interrupted" in err
     logs = sorted(p.name for p in tmp_path.glob("cell_0_*.log"))
     assert logs == ["cell_0_camera.log", "cell_0_executor.log", "cell_0_expert.log", "cell_0_reward.log"]
-    alive = subprocess.run(["pgrep", "-f", f"{ROOT}/params/"], capture_output=True, text=True).stdout.split()
+    # its nodes, not any node: one left by another test would fail this one (4 pids, once, in CI)
+    alive = [name for name in ("camera", "executor", "expert", "reward") if _node_pid(domain, name) is not None]
     assert not alive, alive
 
 
@@ -183,7 +189,9 @@ def test_a_run_survives_the_kill_of_each_cell_node_losing_at_most_the_interrupte
             picks = [m for t, _, m in read_messages(bag, store) if t == "/cell_0/pick_result"]
             assert [[p.row, p.col] for p in picks] == [a["pixel"] for a in ref["per_attempt"]]
     assert any(not is_complete(b) for b in _bags_of(bags, 0))  # the try the executor's death cut
-    assert all((b / "metadata.yaml").exists() for b in bags.iterdir())  # the killed recorder's bag repaired
+    kept = [b for b in bags.iterdir() if is_repair_leftover(b)]  # the killed recorder's bag repaired, its original kept
+    assert len(kept) == 1 and re.fullmatch(r"episode_\d+_seed_2\.orig", kept[0].name), sorted(b.name for b in bags.iterdir())
+    assert all((b / "metadata.yaml").exists() for b in bags.iterdir() if b not in kept)
 
 
 def test_training_survives_the_kill_of_each_cell_node_and_learns_each_episode_once(tmp_path):

@@ -420,3 +420,33 @@ def test_a_given_up_episode_leaves_its_results_out_and_the_one_started_over_begi
     (again,) = cell.ready()
     assert again.first and again.record.episode == 2 and again.obs[0, 0, 0] == 12
     assert cell.drop(7) == 0 and cell.episode == 2  # an episode it does not have: nothing changes
+
+
+def test_checkpoint_metadata_is_checked_on_read_naming_the_field(tmp_path):
+    """A sidecar with nulls, wrong types or out-of-range values is a CheckpointReadError naming
+    the field, from load and from read_meta (which reads the sidecar alone)."""
+    tensors, meta = BC(BCConfig(width=0.25), torch.device("cpu")).state()
+    path = checkpoint.save(tmp_path / "step_00000001", tensors, meta | {"obs_size": 64, "seeds_used": [3], "failure": "keep"})
+    assert checkpoint.read_meta(path)["obs_size"] == 64 and checkpoint.load(path)[1]["failure"] == "keep"
+    sidecar = path.with_suffix(".json")
+    good = json.loads(sidecar.read_text())
+    bad = {
+        "algorithm": {"algorithm": None},
+        "step": {"step": -1},
+        "obs_size": {"obs_size": 4},
+        "failure": {"failure": "retry"},
+        "seeds_used": {"seeds_used": [1, "2"]},
+        "network": {"network": [1]},
+        "network.width": {"network": good["network"] | {"width": math.inf}},
+        "network.in_channels": {"network": good["network"] | {"in_channels": True}},
+    }
+    for field, change in bad.items():
+        sidecar.write_text(json.dumps(good | change).replace("Infinity", "1e999"))
+        for read in (checkpoint.read_meta, checkpoint.load):
+            with pytest.raises(checkpoint.CheckpointReadError, match=rf"{sidecar}: {field} is "):
+                read(path)
+    sidecar.write_text(json.dumps(good))
+    path.write_bytes(b"not tensors")  # read_meta reads no tensor; load does
+    assert checkpoint.read_meta(path)["step"] == good["step"]
+    with pytest.raises(checkpoint.CheckpointReadError, match="cannot be read"):
+        checkpoint.load(path)

@@ -5,23 +5,25 @@ parameter file from share/pickcell/params (override with params_dir:=...). The a
 the scripted expert (actor:=expert) or the learned Q-map policy (actor:=policy
 checkpoint:=PATH, or await_weights:=true for a cell that serves `pickcell train --remote-cells` on
 another host: its weights come over DDS; use namespace:=<host>/cell_<i> there, unique across
-hosts). failure:=discard|keep sets the executor's failure rule. Each node's /clock
+hosts); actor:=policy with neither is refused at launch, with the reason, before any node
+starts. failure:=discard|keep sets the executor's failure rule. Each node's /clock
 is the cell's simulated clock (the executor's `clock`); use_sim_time:=true puts every node on
-it. Frame ids are prefixed with the namespace (cell_0/base_link ...). In the venv,
-`pickcell up` does the same with its own process handling.
+it. Frame ids are prefixed with the namespace (cell_0/base_link ...). A node that dies is
+started again after 1 s, up to RESPAWNS (3) times, then left dead. In the venv, `pickcell up`
+does the same with its own process handling (restarts after 1, 2, 4 ... s, then the run ends).
 """
 
 import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.conditions import IfCondition
 from launch.substitutions import EqualsSubstitution, LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
 
-from pickcell.cell_nodes import ACTORS, CELL_NODES, FRAMED_NODES  # one of the actors runs, chosen by actor:=
+from pickcell.cell_nodes import ACTORS, CELL_NODES, FRAMED_NODES, RESPAWNS, launch_refusal  # one of the actors runs, by actor:=
 
 
 def _node(name: str, params_dir: LaunchConfiguration, namespace: LaunchConfiguration, **kwargs) -> Node:
@@ -37,10 +39,20 @@ def _node(name: str, params_dir: LaunchConfiguration, namespace: LaunchConfigura
         parameters=parameters,
         remappings=[("/clock", "clock")],  # the cell's own clock: /<namespace>/clock
         output="screen",
-        respawn=True,  # a node that dies is started again (as `pickcell up --restarts` does)
+        respawn=True,  # a node that dies is started again (as `pickcell up --restarts` does), RESPAWNS times at most
         respawn_delay=1.0,
+        respawn_max_retries=RESPAWNS,
         **kwargs,
     )
+
+
+def _refuse_an_actor_without_weights(context) -> list:
+    """RuntimeError with launch_refusal's reason (ros2 launch prints it and exits 1) before
+    any node is started; no entities otherwise."""
+    reason = launch_refusal(*(LaunchConfiguration(name).perform(context) for name in ("actor", "checkpoint", "await_weights")))
+    if reason:
+        raise RuntimeError(reason)
+    return []
 
 
 def generate_launch_description() -> LaunchDescription:
@@ -60,6 +72,7 @@ def generate_launch_description() -> LaunchDescription:
                 {
                     "checkpoint": LaunchConfiguration("checkpoint"),
                     "await_weights": ParameterValue(LaunchConfiguration("await_weights"), value_type=bool),
+                    "weights_key": LaunchConfiguration("weights_key"),
                 }
             ],
         )
@@ -73,10 +86,14 @@ def generate_launch_description() -> LaunchDescription:
             DeclareLaunchArgument(
                 "await_weights", default_value="false", description="actor:=policy without a checkpoint: act once weights come over DDS"
             ),
+            DeclareLaunchArgument(
+                "weights_key", default_value="", description="actor:=policy: load only weights over DDS signed with the key in this file"
+            ),
             DeclareLaunchArgument("use_sim_time", default_value="false", description="Every node on the cell's simulated clock"),
             DeclareLaunchArgument(
                 "failure", default_value="discard", choices=["discard", "keep"], description="What a failed attempt does (executor)"
             ),
+            OpaqueFunction(function=_refuse_an_actor_without_weights),  # (after the arguments, before the nodes)
             *nodes,
         ]
     )

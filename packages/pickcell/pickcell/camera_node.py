@@ -71,6 +71,9 @@ class CameraNode(Node):
         if len(request.ids) != len(request.poses) or len(request.ids) != len(request.colors) or len(request.joint_positions) != 6:
             response.success, response.message = False, "ids, poses and colors must have one entry per parcel, joint_positions six"
             return response
+        if request.stamp.sec < 0 or request.stamp.nanosec >= 10**9:
+            response.success, response.message = False, f"stamp {request.stamp.sec} s {request.stamp.nanosec} ns is no time"
+            return response
         if request.episode != self.episode:
             self.world.rebuild()
             self.episode = request.episode

@@ -6,6 +6,8 @@ import enum
 
 from pickcell.cell_nodes import IMAGE_TRANSPORTS
 from pickcell.weights import TRANSPORTS
+from pickcell_core.learning.bco import INVERSE_FROM
+from pickcell_core.learning.mask import MASKS
 from pickcell_core.learning.presets import CRITICS, EXPLORATIONS, LOSSES, PRESETS
 from pickcell_core.task import FAILURE_RULES
 
@@ -55,5 +57,7 @@ Preset = _choices("Preset", tuple(PRESETS), "Named learner configurations (pickc
 Critic = _choices("Critic", CRITICS, "Q-learning critics.")
 Exploration = _choices("Exploration", EXPLORATIONS, "How a training pick is chosen from the Q map.")
 Loss = _choices("Loss", LOSSES, "TD loss.")
+Mask = _choices("Mask", MASKS, "Which pixels a learner may pick: every one, or those whose depth lies in the workspace.")
+InverseFrom = _choices("InverseFrom", INVERSE_FROM, "The cell's own transitions BCO's inverse model learns from.")
 WeightsTransport = _choices("WeightsTransport", TRANSPORTS, "How the trainer sends weights to the policy nodes (pickcell.weights).")
 ImageTransport = _choices("ImageTransport", IMAGE_TRANSPORTS, "How colour frames reach the trainer: raw, or PNG (lossless).")

@@ -9,8 +9,9 @@ from typing import Annotated
 import typer
 
 from pickcell.choices import Actor, Failure, Mode, Policy, RenderPath
-from pickcell.cli_support import Discovery, DomainId, Restarts
+from pickcell.cli_support import Discovery, DomainId, Restarts, WeightsKey
 from pickcell.learning_cli import evaluate, train_app
+from pickcell_core.sim.constants import DEFAULT_OBS_SIZE_PX
 
 SimTime = Annotated[
     bool, typer.Option("--sim-time", help="Every cell node on its cell's simulated clock (use_sim_time; stamps in simulated time).")
@@ -83,7 +84,7 @@ def _graph_args(cells: int, domain_id: int | None, log_dir: Path, restarts: int)
 def up(
     cells: Annotated[int, typer.Option(min=1, max=16, help="Cells side by side, each with its own world (/cell_0 ...).")] = 1,
     policy: Annotated[Actor, typer.Option(help="The actor node of each cell: the scripted expert or the learned policy.")] = Actor.expert,
-    checkpoint: Annotated[Path | None, typer.Option(help="learned: the bc/dql/ursfo checkpoint the policy node acts with.")] = None,
+    checkpoint: Annotated[Path | None, typer.Option(help="learned: the bc/dql/ursfo/bco checkpoint the policy node acts with.")] = None,
     episodes: Annotated[int, typer.Option(min=1, help="Episodes per cell.")] = 1,
     seed: Annotated[int, typer.Option(min=0, help="Seed of the first episode; cell c of episode e gets seed + e * cells + c.")] = 0,
     mode: Annotated[Mode, typer.Option(help="side: side picks only; side_top: top picks below z = 0.5 m.")] = Mode.side,
@@ -97,11 +98,13 @@ def up(
 ) -> None:
     """Start every node of the cell(s) as its own process, run episodes, stop cleanly."""
     from pickcell import bringup, processes
-    from pickcell.cli_support import graph_errors
+    from pickcell.cli_support import graph_errors, usable_checkpoint
 
     if (policy is Actor.learned) != (checkpoint is not None):
         typer.echo("error: --checkpoint goes with --policy learned, and --policy learned needs it", err=True)
         raise typer.Exit(2)
+    if checkpoint is not None:
+        usable_checkpoint(checkpoint, DEFAULT_OBS_SIZE_PX)
     node_args = {"executor": ["-p", f"failure:={failure.value}"]}
     if checkpoint is not None:
         node_args["policy"] = ["-p", f"checkpoint:={checkpoint.resolve()}"]
@@ -116,7 +119,7 @@ def up(
             typer.echo(f"cell {s['cell']} seed {s['seed']}: picked {s['picked']} of 42 in {s['attempts']} attempts, {s['wall_s']:.2f} s")
 
     with graph_errors():
-        bringup.run(graph, episodes, seed, mode.value, 160, report)
+        bringup.run(graph, episodes, seed, mode.value, DEFAULT_OBS_SIZE_PX, report)
 
 
 @app.command("record-expert")
@@ -140,8 +143,9 @@ def record_expert(
     from tqdm import tqdm
 
     from pickcell import bringup, processes
-    from pickcell.cli_support import graph_errors
+    from pickcell.cli_support import graph_errors, writable_folder
 
+    writable_folder(out, "--out")
     size = ["-p", f"obs_size:={obs_size}"]
     from pickcell.recorder_node import RECORDED_TOPICS, VIEWER_TOPICS
 
@@ -175,6 +179,7 @@ def serve_cells(
     domain_id: DomainId = None,
     discovery: Discovery = "localhost",
     restarts: Restarts = 3,
+    weights_key: WeightsKey = None,
     log_dir: Annotated[Path, typer.Option(help="Where each node's output goes.")] = Path("runs/cells"),
 ) -> None:
     """Start cells (executor, camera, reward, policy) that serve a trainer elsewhere
@@ -196,7 +201,7 @@ def serve_cells(
         typer.echo(f"error: {err}", err=True)
         raise typer.Exit(2) from err
     graph.node_args = bringup.training_cell_args(obs_size, failure.value, style_reward, compressed)
-    graph.node_args["policy"] = ["-p", "await_weights:=true"]
+    graph.node_args["policy"] = ["-p", "await_weights:=true", *(["-p", f"weights_key:={weights_key}"] if weights_key else [])]
     names = ", ".join(graph.namespace(c) for c in range(count))
 
     def ready() -> None:
@@ -236,11 +241,13 @@ def bag_repair(
     path: Annotated[Path, typer.Argument(help="A bag directory without metadata.yaml, or a folder of episode bags.")],
 ) -> None:
     """Rebuild metadata.yaml of bags whose recorder was killed (as `ros2 bag reindex`), from
-    the whole messages of their MCAP files; a bag without its episode's end is marked incomplete."""
-    from pickcell.recorder_node import repair_bags
+    the whole messages of their MCAP files; a bag without its episode's end is marked incomplete.
+    Only a killed recorder's bag (one MCAP file, nothing else) is touched, and its original is
+    kept beside the repaired one as <name>.orig; anything else is refused, nothing changed."""
+    from pickcell.processes import repair_bags
 
-    if not path.is_dir():
-        typer.echo(f"error: {path} is not a directory", err=True)
+    if path.is_symlink() or not path.is_dir():
+        typer.echo(f"error: {path} is not a directory (or is a symbolic link)", err=True)
         raise typer.Exit(2)
     try:
         repaired = repair_bags(path)
@@ -250,7 +257,7 @@ def bag_repair(
     if not repaired:
         typer.echo(f"nothing to repair under {path}: every bag has its metadata.yaml")
     for bag in repaired:
-        typer.echo(f"repaired {bag}")
+        typer.echo(f"repaired {bag} (the original is kept beside it, as a <name>.orig folder)")
 
 
 def main() -> None:

@@ -1,10 +1,11 @@
-"""What the command line's graph commands share: the --domain-id, --discovery and --restarts
-options, the domain's default, one way to report a failed graph."""
+"""What the command line's graph commands share: the --domain-id, --discovery, --restarts and
+--weights-key options, the domain's default, one way to report a failed graph."""
 
 from __future__ import annotations
 
 from collections.abc import Iterator
 from contextlib import contextmanager
+from pathlib import Path
 from typing import Annotated
 
 import typer
@@ -44,6 +45,28 @@ Restarts = Annotated[
 ]
 
 
+def _weights_key(path: Path | None) -> Path | None:
+    from pickcell.weights import read_key
+
+    if path is None:
+        return None
+    try:
+        read_key(path)
+    except ValueError as err:
+        raise typer.BadParameter(str(err)) from err
+    return path.resolve()
+
+
+WeightsKey = Annotated[
+    Path | None,
+    typer.Option(
+        callback=_weights_key,
+        help="Weights over DDS: a file (private, 16+ bytes) of a key shared by the trainer and the cells, which sign weights "
+        "with it (HMAC-SHA256) and load only weights signed with it; the same file on every host.",
+    ),
+]
+
+
 def graph_domain(requested: int | None, discovery: str = "localhost") -> int:
     """The domain a command's graph runs on, printed (stderr) with how it was chosen. A graph
     that reaches beyond this host needs it given (every host must use the same): exit 2."""
@@ -73,3 +96,45 @@ def graph_errors(interrupted: str = "interrupted: the graph was shut down") -> I
     except KeyboardInterrupt:
         typer.echo(interrupted, err=True)
         raise typer.Exit(130) from None
+
+
+def _refuse(message: str, err: Exception | None = None) -> None:
+    typer.echo(f"error: {message}", err=True)
+    raise typer.Exit(2) from err
+
+
+def writable_folder(path: Path, option: str = "--out") -> Path:
+    """``path``, made if missing, once a file could be written (and removed) in it: a command
+    checks its output folder so before any work starts. Else exit 2 with one line why (a file
+    in its place, a read-only file system, no permission ...)."""
+    import os
+    import tempfile
+
+    if path.exists() and not path.is_dir():
+        _refuse(f"{option} {path} is a file, not a folder: give a folder (it is made if missing)")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=path, prefix=".pickcell-write-check-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as err:
+        _refuse(f"{option} {path} cannot be written: {err.strerror or err}", err)
+    return path
+
+
+def usable_checkpoint(path: Path, obs_size: int, option: str = "--checkpoint") -> dict:
+    """The checked metadata of the policy checkpoint ``path`` (its sidecar, no tensor read),
+    once it is a bc/dql/ursfo/bco one trained on ``obs_size`` px frames; else exit 2 with one
+    line why, before any node is started."""
+    from pickcell_core.learning import checkpoint
+    from pickcell_core.learning.policy import ALGORITHMS
+
+    try:
+        meta = checkpoint.read_meta(path)
+    except (FileNotFoundError, ValueError) as err:
+        _refuse(f"{option}: {err}", err)
+    if meta["algorithm"] not in ALGORITHMS:
+        _refuse(f"{option} {path}: its algorithm is {meta['algorithm']!r}, not one of {', '.join(ALGORITHMS)}")
+    if meta.get("obs_size", obs_size) != obs_size:
+        _refuse(f"{option} {path} was trained on {meta['obs_size']} px frames, the cameras here give {obs_size} px")
+    return meta

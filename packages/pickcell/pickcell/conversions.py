@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import zlib
 
 import cv2
 import numpy as np
@@ -27,6 +28,7 @@ MIN_SIZE_PX, MAX_SIZE_PX = 16, 1024  # observation sides the nodes accept (the c
 COMPRESSED_SUFFIX = "/compressed"
 PNG_FORMAT = "rgb8; png compressed bgr8"
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+PNG_RGB8 = bytes((8, 2, 0, 0, 0))  # IHDR: bit depth 8, colour type 2 (RGB), deflate, adaptive filters, no interlace
 
 
 OUTCOME_CODES = {o.value: getattr(PickResult, o.name) for o in Outcome}  # name -> PickResult constant
@@ -84,10 +86,34 @@ def compressed_array(msg: CompressedImage, size_px: int) -> np.ndarray:
     width, height = int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
     if (height, width) != (size_px, size_px):
         raise ValueError(f"compressed image is {height}x{width}, expected {size_px}x{size_px}")
+    if data[24:29] != PNG_RGB8:
+        raise ValueError(f"compressed image is not a plain 8-bit RGB PNG (IHDR depth, colour type, methods {list(data[24:29])})")
+    inflated = png_inflated_bytes(data, size_px * (1 + 3 * size_px))
+    if inflated != size_px * (1 + 3 * size_px):
+        raise ValueError(f"compressed image's pixel data inflate to {inflated} bytes, not the {size_px * (1 + 3 * size_px)} of its size")
     bgr = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
     if bgr is None or bgr.shape != (size_px, size_px, 3):
         raise ValueError("compressed image does not decode to a colour image")
     return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+def png_inflated_bytes(png: bytes, expected: int) -> int:
+    """How many bytes the IDAT chunks of ``png`` inflate to, counting no further than
+    ``expected`` + 1 (a small body that inflates to far more is not decoded); -1 if its
+    chunks or its zlib stream are broken."""
+    body, at = b"", 8
+    while at + 8 <= len(png):
+        length, kind = int.from_bytes(png[at : at + 4], "big"), png[at + 4 : at + 8]
+        if at + 12 + length > len(png):
+            return -1
+        body += png[at + 8 : at + 8 + length] if kind == b"IDAT" else b""
+        at += 12 + length
+        if kind == b"IEND":
+            break
+    try:
+        return len(zlib.decompressobj().decompress(body, expected + 1))
+    except zlib.error:
+        return -1
 
 
 def received_image(msg: Image, encoding: str, size_px: int, now_ns: int) -> np.ndarray:

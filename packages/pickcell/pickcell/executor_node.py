@@ -20,7 +20,9 @@ The world's simulated clock goes out on ``clock`` (the cell's own: /cell_i/clock
 remaps each cell node's /clock to it) at the state rate while the world moves (at least once
 a simulated second) and at every change: physics steps of C.TIME_STEP_S, plus one step for
 each reset and attempt (a change that takes no physics step, such as a discarded parcel,
-must not share a stamp with the frame before it). With ``use_sim_time:=true`` every stamp
+must not share a stamp with the frame before it), and again every CLOCK_HEARTBEAT_S of
+wall time while the world stands still (so that the cell's nodes tell a live clock that
+stands from a dead one: pickcell_core.clock). With ``use_sim_time:=true`` every stamp
 the executor sends (frames included, through the render request) is that clock's; else the
 wall clock's.
 """
@@ -48,7 +50,7 @@ from tf2_msgs.msg import TFMessage
 
 from pickcell import runtime
 from pickcell.conversions import OUTCOME_CODES, camera_intrinsics, pose_msg, received_image, tf_message
-from pickcell.params import FRAME_PREFIX, Param, ParameterError, declare_all
+from pickcell.params import FRAME_PREFIX, Param, ParameterError, declare_all, fix_use_sim_time
 from pickcell.qos import CLOCK, LATCHED, LATCHED_LAST, REQUESTS, RESULTS
 from pickcell_core.sim import constants as C
 from pickcell_core.sim.camera import Deprojector, Intrinsics
@@ -81,6 +83,7 @@ RESULT_TIMEOUT_S = 30  # a finished goal's result stays this long for a client t
 # lost a message under load)
 STATE_DEPTH = 10_000
 DEPTH_FRAMES_KEPT = 4  # the newest depth frames received, by stamp: the rendered one is among them
+CLOCK_HEARTBEAT_S = 1.0  # the clock goes out at least this often (wall time), moving or not
 
 
 class ExecutorNode(Node):
@@ -103,6 +106,7 @@ class ExecutorNode(Node):
         self.changes = 0  # resets and attempts: one clock step each
         self.clock_pub = self.create_publisher(Clock, "clock", CLOCK)
         self.publish_clock()
+        runtime.steady_timer(self, CLOCK_HEARTBEAT_S, self.publish_clock)
         self.rendered = threading.Event()  # the camera has answered the last render request (none yet)
         self.rendered.set()
         self.render_requests = 0  # render requests sent
@@ -146,6 +150,7 @@ class ExecutorNode(Node):
         # (Named by a remap of its own: a launch file's ``__node:=`` remap names every node of
         # the process, and two nodes of one name answer each other's parameter services.)
         self.io_node = Node("executor_camera_io", context=self.context, cli_args=["--ros-args", "-r", "__node:=executor_camera_io"])
+        fix_use_sim_time(self.io_node)
         self.render_client = self.io_node.create_client(RenderScene, "camera/render_scene")
         self.depth_sub = self.io_node.create_subscription(Image, "camera/depth/image_raw", self.on_depth, qos_profile_sensor_data)
         self.io_executor = SingleThreadedExecutor(context=self.context)

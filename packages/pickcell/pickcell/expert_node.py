@@ -9,11 +9,12 @@ every actor shares).
 from __future__ import annotations
 
 from pickcell import runtime
-from pickcell.actor import ActorNode
+from pickcell.actor import ACTOR_PARAMS, ActorNode
+from pickcell.senders import SenderExecutor
 from pickcell_core.policies.expert import ScriptedExpert
 from pickcell_core.sim.camera import Deprojector, Frame, Intrinsics
 
-PARAMS = ()  # none: the image size and intrinsics are the camera's (its camera_info)
+PARAMS = ACTOR_PARAMS  # the nodes it takes frames and events from; the image size and intrinsics are the camera's
 
 
 class ExpertNode(ActorNode):
@@ -34,4 +35,4 @@ class ExpertNode(ActorNode):
 
 def main() -> None:
     """ros2 run pickcell expert"""
-    runtime.run(ExpertNode)
+    runtime.run(ExpertNode, executor_type=SenderExecutor)

@@ -5,7 +5,10 @@ or of the wrong type, or a parameter the node does not have, stops the node with
 message that names it (``ParameterError``), as a misconfigured node on a cell should.
 A parameter the node applies while it runs is declared ``runtime`` (the node's on-set
 callback applies it); every other one is read-only, so ``ros2 param set`` refuses it
-instead of answering "successful" and changing nothing.
+instead of answering "successful" and changing nothing. ``use_sim_time`` (declared by
+rclpy on every node) is read-only too: set at run time it would switch a node's clock
+between wall and simulated time under its stamps; under it, the node's clock follows its
+cell's clock (``cell_clock.CellClock``).
 """
 
 from __future__ import annotations
@@ -15,11 +18,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TypeVar
 
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
+from rclpy.time_source import USE_SIM_TIME_NAME
 
-BUILTIN = {"use_sim_time"}
+from pickcell.cell_clock import CLOCK_TICKS, CellClock
+
+BUILTIN = {USE_SIM_TIME_NAME}
 T = TypeVar("T")
 
 
@@ -53,13 +59,18 @@ class Param:
         return d
 
 
-def declare_all(node: Node, params: tuple[Param, ...]) -> dict[str, object]:
+def declare_all(node: Node, params: tuple[Param, ...], clock_ticks: int = CLOCK_TICKS) -> dict[str, object]:
     """Declare ``params`` on ``node`` and return their values; ParameterError if any
-    value is bad or if the node was given a parameter it does not declare."""
+    value is bad or if the node was given a parameter it does not declare. Its
+    use_sim_time is fixed, and under it its clock is the cell's (before any subscription of
+    the node's own, as rclpy's is; ``clock_ticks`` kept, see cell_clock)."""
     known = {p.name for p in params}
     unknown = sorted(set(node._parameter_overrides) - known - BUILTIN)
     if unknown:
         raise ParameterError(f"node '{node.get_name()}' has no parameter(s) {unknown}; its parameters are {sorted(known)}")
+    fix_use_sim_time(node)
+    if node.get_parameter(USE_SIM_TIME_NAME).value:
+        CellClock(node, clock_ticks)  # (kept by its subscription)
     values = {}
     for p in params:
         try:
@@ -71,6 +82,16 @@ def declare_all(node: Node, params: tuple[Param, ...]) -> dict[str, object]:
                 f"parameter '{p.name}' of node '{node.get_name()}' is {values[p.name]!r}; it must be one of {list(p.choices)}"
             )
     return values
+
+
+def fix_use_sim_time(node: Node) -> None:
+    """Make ``node``'s use_sim_time read-only: set at run time (rclpy's TimeSource would
+    take it), the node's clock would jump between wall and simulated time while its cell's
+    stamps stay in one of them (rclpy has checked at start-up that it is a bool)."""
+    descriptor = ParameterDescriptor(
+        description="Follow the cell's simulated clock (fixed at start-up)", type=ParameterType.PARAMETER_BOOL, read_only=True
+    )
+    node.set_descriptor(USE_SIM_TIME_NAME, descriptor)
 
 
 def load_checkpoint_param(node: Node, path: str, load: Callable[[Path], T], source: str = "parameter 'checkpoint'") -> T:

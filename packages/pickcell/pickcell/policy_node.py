@@ -1,15 +1,29 @@
 """policy: the learned actor, a Q-map network choosing the pick pixel of each new frame.
 
-Loads a bc/dql/ursfo checkpoint; greedy by default, exploring while a trainer sets
+Loads a bc/dql/ursfo/bco checkpoint; greedy by default, exploring while a trainer sets
 ``epsilon`` (a uniformly random pixel with that probability) and ``temperature`` (> 0: a
 pixel drawn from softmax(Q / temperature), Boltzmann), ROS parameters changeable at run time. For every colour frame it acts on
 it publishes the Q map as a colour image (``policy/q_map``, rgb8, same stamp and frame
 as the observation; view it in rqt_image_view or Foxglove). A checkpoint path published
 on ``policy/weights`` (latched) replaces the weights without a restart, if it lies in ``weights_dir`` (default:
-the start-up checkpoint's folder) and loads; otherwise the old weights stay.
+the start-up checkpoint's folder) and loads; otherwise the old weights stay. Weights sent
+as data (``policy/weights_data``) are checked before any of their bytes are kept (see
+pickcell.weights), within a byte budget, signed with ``weights_key`` if it is set; each
+refusal is counted and logged (rate-limited, with a summary of the counts).
+
+``mask`` (fixed at start-up) says which pixels it may pick: ``none`` (every pixel) or
+``workspace`` (those whose point, deprojected from the frame's depth,
+``camera/depth/image_raw``, with the camera_info's intrinsics, lies in the safety workspace:
+learning/mask.py; a pixel without a finite depth is out); empty, the start-up checkpoint's
+(its meta ``mask``; none if it has none, or with no checkpoint). With ``workspace`` it waits
+for each frame's depth too, and every pick, greedy or exploring, lies in the mask; weights
+loaded later do not change it.
 """
 
 from __future__ import annotations
+
+import time
+from collections import Counter
 
 import cv2
 import numpy as np
@@ -19,7 +33,7 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import Header, String
 
 from pickcell import runtime
-from pickcell.actor import ActorNode
+from pickcell.actor import ACTOR_PARAMS, ActorNode
 from pickcell.conversions import image_msg
 from pickcell.params import (
     FRAME_PREFIX,
@@ -30,22 +44,30 @@ from pickcell.params import (
     load_checkpoint_param,
     weights_folder,
 )
-from pickcell.qos import LATCHED, WEIGHTS_DATA
-from pickcell.weights import WeightsAssembler
+from pickcell.qos import LATCHED, weights_data_reader
+from pickcell.senders import SenderExecutor
+from pickcell.weights import CHUNK_BYTES, MAX_CHUNKS, WEIGHTS_KEY, WeightsAssembler, key_param
 from pickcell_core.learning import checkpoint
 from pickcell_core.learning.device import DEVICES, resolve_device, set_threads
+from pickcell_core.learning.mask import MASKS, checkpoint_mask, workspace_mask
 from pickcell_core.learning.policy import QMapPolicy, choose_pixel
-from pickcell_core.sim.camera import Intrinsics
+from pickcell_core.sim.camera import Deprojector, Intrinsics
 from pickcell_core.sim.frames import CAMERA_FRAME
 from pickcell_interfaces.msg import Weights
 
 PARAMS = (
-    Param("checkpoint", "", "Path of the bc/dql/ursfo .safetensors checkpoint to act with"),
+    Param("checkpoint", "", "Path of the bc/dql/ursfo/bco .safetensors checkpoint to act with"),
     Param("await_weights", False, "With no checkpoint: act once weights come on policy/weights_data (a cell serving a remote trainer)"),
     WEIGHTS_DIR,
     Param("epsilon", 0.0, "Probability of a uniformly random pixel instead of the arg-max (0: greedy)", 0.0, 1.0, runtime=True),
     Param("temperature", 0.0, "Boltzmann exploration: draw from softmax(Q / temperature) (0: arg-max)", 0.0, 1e6, runtime=True),
     Param("seed", 0, "Seeds the exploration (set: a new stream from this seed)", 0, 2**31 - 1, runtime=True),
+    Param(
+        "mask",
+        "",
+        "Pixels it may pick: none (every pixel) or workspace (those whose depth point lies in the workspace); empty: the checkpoint's",
+        choices=("", *MASKS),
+    ),
     Param(
         "torch_threads",
         1,
@@ -56,7 +78,12 @@ PARAMS = (
     Param("device", "cpu", "Where the network runs (auto: CUDA when present)", choices=DEVICES),
     Param("frame_id", CAMERA_FRAME, "Frame of the Q-map image (the observation's), after frame_prefix"),
     FRAME_PREFIX,
+    WEIGHTS_KEY,
+    Param("weights_budget_mb", 256, "Bytes of weights_data contents whose chunks are still coming, all together, MiB", 1, 1024),
+    Param("weights_expiry_s", 30.0, "A weights_data content with no new chunk for this long is dropped, s", 0.1, 3600.0),
+    *ACTOR_PARAMS,
 )
+REFUSAL_LOG_S = 2.0  # at most one line per refused weights message this often; then a summary of the counts
 
 
 def heat_image(q: np.ndarray) -> np.ndarray:
@@ -72,6 +99,7 @@ class PolicyNode(ActorNode):
     def __init__(self) -> None:
         super().__init__("policy", ("rgb",), PARAMS)
         p = self.params
+        key = key_param(p["weights_key"])
         set_threads(p["torch_threads"])
         self.device = resolve_device(p["device"])
         self.policy: QMapPolicy | None = None  # await_weights: none until the first weights come
@@ -79,14 +107,30 @@ class PolicyNode(ActorNode):
             self.policy = self.load(p["checkpoint"])
         else:
             self.get_logger().info("no checkpoint: acting once weights come on policy/weights_data")
+        try:
+            self.mask = checkpoint_mask(p["mask"], self.policy.meta if self.policy is not None else None)
+        except ValueError as err:  # a checkpoint's meta that names no mask
+            raise ParameterError(f"parameter 'mask' of node '{self.get_name()}': {err}") from err
+        self.deprojector: Deprojector | None = None  # (workspace) of the camera's intrinsics
+        if self.mask == "workspace":
+            self.take_part("depth")
+        origin = "its parameter" if p["mask"] else "the checkpoint's" if self.policy is not None else "no checkpoint"
+        self.get_logger().info(f"mask: {self.mask} ({origin})")
         # paths on policy/weights are loaded only from this folder (none: only weights_data)
         self.weights_dir = weights_folder(p["weights_dir"], p["checkpoint"]) if p["weights_dir"] or p["checkpoint"] else None
         self.epsilon, self.temperature, self.rng = p["epsilon"], p["temperature"], np.random.default_rng(p["seed"])
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.q_map_pub = self.create_publisher(Image, "policy/q_map", qos_profile_sensor_data)
         self.create_subscription(String, "policy/weights", self.on_weights, LATCHED)
-        self.assembler = WeightsAssembler()
-        self.create_subscription(Weights, "policy/weights_data", self.on_weights_data, WEIGHTS_DATA)
+        budget_bytes = p["weights_budget_mb"] * 2**20
+        self.assembler = WeightsAssembler(budget_bytes, p["weights_expiry_s"], key, on_drop=self.refuse_weights)
+        self.weights_refused: Counter[str] = Counter()  # refused weights_data messages and dropped partial contents, by kind
+        self.last_refusal, self.summarised = "", 0
+        depth = min(MAX_CHUNKS, budget_bytes // CHUNK_BYTES + 1)
+        self.create_subscription(Weights, "policy/weights_data", self.on_weights_data, weights_data_reader(depth))
+        runtime.steady_timer(self, REFUSAL_LOG_S, self.on_weights_timer)
+        if key is not None:
+            self.get_logger().info(f"weights over DDS: only contents signed with the key of {p['weights_key']}")
 
     def load(self, path: str, source: str = "parameter 'checkpoint'") -> QMapPolicy:
         """The policy of a checkpoint; ParameterError naming the problem."""
@@ -96,14 +140,16 @@ class PolicyNode(ActorNode):
     def fitting(self, policy: QMapPolicy, source: str) -> QMapPolicy:
         """``policy`` if it was trained on the camera's image size; else ParameterError."""
         size = self.intrinsics.width_px if self.intrinsics is not None else None
-        if size is not None and int(policy.meta.get("obs_size", size)) != size:
+        if size is not None and policy.meta.get("obs_size", size) != size:  # (not an int, from a peer: no fit)
             raise ParameterError(f"checkpoint {source} was trained on {policy.meta['obs_size']} px frames, the camera's are {size} px")
         return policy
 
     def use_camera(self, intrinsics: Intrinsics) -> str:
+        if self.mask == "workspace":
+            self.deprojector = Deprojector(intrinsics)
         if self.policy is None:
             return ""
-        trained = int(self.policy.meta.get("obs_size", intrinsics.width_px))
+        trained = self.policy.meta.get("obs_size", intrinsics.width_px)
         if trained != intrinsics.width_px:
             return f"its images are {intrinsics.width_px} px, the checkpoint was trained on {trained} px frames"
         return ""
@@ -136,18 +182,34 @@ class PolicyNode(ActorNode):
         self.get_logger().info(f"loaded weights of step {self.policy.meta.get('step')} from {msg.data}")
 
     def on_weights_data(self, msg: Weights) -> None:
-        """A chunk of weights sent over DDS: loaded once its content is whole and its hash matches."""
+        """A chunk of weights sent over DDS: loaded once its content is whole and checks out."""
         source = f"policy/weights_data (step {msg.step})"
         try:
-            whole = self.assembler.add(msg)
+            whole = self.assembler.add(msg, time.monotonic())
             if whole is None:
                 return
             tensors, meta = checkpoint.load_bytes(whole[0], whole[1], source, self.device)
             self.policy = self.fitting(QMapPolicy.from_state(tensors, meta, self.device, source), source)
-        except ValueError as err:  # (a ParameterError and the checkpoint's read and mismatch errors are ValueErrors)
-            self.get_logger().error(f"kept the current weights: {source}: {err}")
+        except Exception as err:  # a peer's message, whatever it holds, must not end the node
+            self.refuse_weights(getattr(err, "kind", "load"), f"{source}: {str(err)[:300]}")
             return
         self.get_logger().info(f"loaded weights of step {self.policy.meta.get('step')} from {source}")
+
+    def refuse_weights(self, kind: str, reason: str) -> None:
+        """Count a refused weights message (or a dropped partial content) and log it, rate-limited."""
+        self.weights_refused[kind] += 1
+        self.last_refusal = reason
+        line = f"kept the current weights: {reason} [{self.weights_refused.total()} refused]"
+        self.get_logger().error(line, throttle_duration_sec=REFUSAL_LOG_S)
+
+    def on_weights_timer(self) -> None:
+        """Drop expired partial contents; log the refusal counts when they changed."""
+        self.assembler.expire(time.monotonic())
+        total = self.weights_refused.total()
+        if total != self.summarised:
+            self.summarised = total
+            kinds = ", ".join(f"{kind} {n}" for kind, n in self.weights_refused.most_common())
+            self.get_logger().warning(f"weights data: {total} refused so far ({kinds}); the last: {self.last_refusal}")
 
     def choose(self, stamp: tuple[int, int], parts: dict) -> tuple[int, int] | None:
         if self.policy is None:
@@ -157,9 +219,10 @@ class PolicyNode(ActorNode):
         header = Header(frame_id=self.params["frame_prefix"] + self.params["frame_id"])
         header.stamp.sec, header.stamp.nanosec = stamp
         self.q_map_pub.publish(image_msg(heat_image(q), "rgb8", header))
-        return choose_pixel(q, self.epsilon, self.temperature, self.rng)
+        mask = workspace_mask(parts["depth"], self.deprojector) if self.mask == "workspace" else None
+        return choose_pixel(q, self.epsilon, self.temperature, self.rng, mask)
 
 
 def main() -> None:
     """ros2 run pickcell policy"""
-    runtime.run(PolicyNode)
+    runtime.run(PolicyNode, executor_type=SenderExecutor)

@@ -1,8 +1,9 @@
 """The processes of a node graph: one per node, in namespace /cell_i (/<host>/cell_i for cells
 that serve a trainer on another host), with its parameter file from params/, on a ROS domain
 of its own with localhost-only discovery unless another is asked for; started, watched (a
-dead node is a GraphError naming it, with its last log lines) and stopped. A node whose
-supervisor dies gets SIGTERM (no orphan keeps the domain).
+dead node is a GraphError naming it, with the last WARN/ERROR line of its log and its last
+log lines) and stopped. Each node's output goes to its log file (a console node's stderr to
+ours as well). A node whose supervisor dies gets SIGTERM (no orphan keeps the domain).
 
 The venv's stand-in for what `ros2 launch pickcell cell.launch.py` does on a ROS install
 (ros2 launch does not install from the Python package index).
@@ -15,9 +16,11 @@ import re
 import signal
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import IO
 
 import rclpy
 
@@ -29,6 +32,7 @@ STOP_GRACE_S = 5.0
 # one that joins a domain where others came and went can wait for that (measured: 3.0 s).
 DOMAIN_LISTEN_S = 3.5
 DISCOVERY_VARIABLES = ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_STATIC_PEERS", "ROS_DISCOVERY_SERVER")
+COMPLAINT = re.compile(r"\[(WARN|WARNING|ERROR|FATAL)\]")  # a log line of rclpy's (or runtime's) at those levels
 
 
 class GraphError(RuntimeError):
@@ -97,6 +101,31 @@ def nodes_seen(domain_id: int, listen_s: float = DOMAIN_LISTEN_S) -> list[str]:
         context.try_shutdown()
 
 
+def _tee(source: IO[bytes], log: IO) -> None:
+    """Copy a node's stderr, as it comes, to ours and to its log file, until it closes."""
+    ours = getattr(sys.stderr, "buffer", None)
+    with source:
+        while chunk := os.read(source.fileno(), 65536):
+            os.write(log.fileno(), chunk)
+            if ours is not None:
+                ours.write(chunk)
+                ours.flush()
+            else:
+                sys.stderr.write(chunk.decode(errors="replace"))
+
+
+def repair_bags(folder: Path) -> list[Path]:
+    """The bags a killed recorder left under ``folder``, repaired with the interface package's
+    message types (pickcell_core.data.bags.repair_bags: originals kept beside them;
+    ValueError, nothing changed, if one is not a killed recorder's bag)."""
+    from ament_index_python.packages import get_package_share_directory
+
+    from pickcell_core.data.bags import pickcell_typestore
+    from pickcell_core.data.bags import repair_bags as repair
+
+    return repair(folder, pickcell_typestore([Path(get_package_share_directory("pickcell_interfaces")) / "msg"]))
+
+
 def choose_domain(requested: int | None) -> tuple[int, str]:
     """The ROS domain for a new graph and how it was chosen: ``requested`` (or the
     environment's ROS_DOMAIN_ID) as given; otherwise the first of 1 + pid % 100, 2 + ...
@@ -126,6 +155,7 @@ class NodeProcess:
     args: list[str] = field(default_factory=list)  # what it was started with (beyond namespace and parameter file)
     console: bool = False
     restarts: int = 0  # times this node was started again after it died
+    tee: threading.Thread | None = None  # console: copies its stderr to ours and to its log
 
     def describe(self) -> str:
         """'node of /cell_i'."""
@@ -135,6 +165,13 @@ class NodeProcess:
         """The last lines the node wrote."""
         text = self.log_path.read_text(errors="replace") if self.log_path.exists() else ""
         return "\n".join(text.splitlines()[-lines:])
+
+    def last_complaint(self) -> str:
+        """The last WARN or ERROR line of the node's log (what it last refused: "kept the
+        current weights: ...", a refused parameter ...), '' if none; at most 500 characters."""
+        text = self.log_path.read_text(errors="replace") if self.log_path.exists() else ""
+        found = [line.strip() for line in text.splitlines() if COMPLAINT.search(line)]
+        return found[-1][:500] if found else ""
 
 
 @dataclass
@@ -182,7 +219,7 @@ class Graph:
         """Start one node process in /cell_<cell> (None: the root namespace) with its
         parameter file, /clock remapped to the cell's clock (its executor's), a cell's frames
         prefixed cell_<cell>/ (FRAMED_NODES); its output goes
-        to a log file (appended to after a restart), its stderr to ours if ``console``."""
+        to a log file (appended to after a restart), its stderr also to ours if ``console``."""
         exe = Path(sys.executable).with_name(name)
         params = params_dir() / f"{name}.yaml"
         namespace = "/" if cell is None else self.namespace(cell)
@@ -194,10 +231,13 @@ class Graph:
         log_path = self.log_dir / (f"{name}.log" if cell is None else f"{namespace[1:].replace('/', '_')}_{name}.log")
         self.log_dir.mkdir(parents=True, exist_ok=True)
         log = log_path.open("a" if restarts else "w")
-        stderr = None if console else subprocess.STDOUT
+        stderr = subprocess.PIPE if console else subprocess.STDOUT
         env = isolated_env(self.domain_id, self.discovery) | {SUPERVISOR_PID: str(os.getpid())}  # (runtime.die_with_supervisor)
         popen = subprocess.Popen(cmd, env=env, stdout=log, stderr=stderr, start_new_session=True)
-        proc = NodeProcess(cell, name, namespace, popen, log_path, args, console, restarts)
+        tee = threading.Thread(target=_tee, args=(popen.stderr, log), daemon=True) if console else None
+        if tee is not None:
+            tee.start()
+        proc = NodeProcess(cell, name, namespace, popen, log_path, args, console, restarts, tee)
         self.processes.append(proc)
         return proc
 
@@ -210,18 +250,32 @@ class Graph:
             if code is None:
                 continue
             if proc.cell is None or proc.restarts >= self.restarts:
-                raise GraphError(f"node {proc.describe()} exited with code {code}:\n{proc.log_tail()}")
+                tried = f" (started again {proc.restarts} times)" if proc.restarts else ""
+                refused = proc.last_complaint()
+                last = f"; the last it refused or warned of: {refused}" if refused else ""
+                raise GraphError(f"node {proc.describe()} exited with code {code}{tried}{last}\n{proc.log_tail()}")
             time.sleep(2.0**proc.restarts)
             self.processes.remove(proc)
             if proc.name == RECORDER and self.record_dir is not None:  # the bag it had open, marked incomplete
-                from pickcell.recorder_node import repair_bags
-
-                for bag in repair_bags(self.record_dir / f"cell_{proc.cell}"):
-                    print(f"repaired {bag} (its recorder was killed)", file=sys.stderr, flush=True)
+                self.repair_recorded(self.record_dir / f"cell_{proc.cell}")
             again = self.spawn(proc.cell, proc.name, proc.args, proc.console, proc.restarts + 1)
             self.restarted.append(again)
             note = f"restarted {proc.describe()} (exit code {code}; restart {again.restarts} of {self.restarts})"
             print(note, file=sys.stderr, flush=True)
+
+    @staticmethod
+    def repair_recorded(folder: Path) -> None:
+        """Repair the bags a killed recorder left in ``folder``, saying so (stderr); what is
+        not a killed recorder's bag is left alone, with a warning."""
+        if not folder.is_dir():
+            return
+        try:
+            repaired = repair_bags(folder)
+        except ValueError as err:
+            print(f"warning: bags under {folder} not repaired: {err}", file=sys.stderr, flush=True)
+            return
+        for bag in repaired:
+            print(f"repaired {bag} (its recorder was killed); the original is kept beside it", file=sys.stderr, flush=True)
 
     def take_restarted(self, name: str, cell: int | None = None) -> list[NodeProcess]:
         """The nodes ``name`` (of ``cell``, or of any) started again since they were last taken."""
@@ -235,7 +289,7 @@ class Graph:
 
     def stop(self) -> None:
         """SIGINT every node, then SIGTERM, then SIGKILL what is left."""
-        for sig, grace in ((signal.SIGINT, STOP_GRACE_S), (signal.SIGTERM, STOP_GRACE_S), (signal.SIGKILL, 1.0)):
+        for sig, grace in ((signal.SIGINT, STOP_GRACE_S), (signal.SIGTERM, STOP_GRACE_S), (signal.SIGKILL, STOP_GRACE_S)):
             alive = [p for p in self.processes if p.popen.poll() is None]
             for p in alive:
                 p.popen.send_signal(sig)
@@ -245,3 +299,6 @@ class Graph:
                     p.popen.wait(timeout=max(0.0, deadline - time.monotonic()))
                 except subprocess.TimeoutExpired:
                     pass
+        for p in self.processes:  # what a console node wrote last reaches its log and our stderr
+            if p.tee is not None:
+                p.tee.join(timeout=STOP_GRACE_S)

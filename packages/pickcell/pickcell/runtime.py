@@ -6,12 +6,14 @@ import ctypes
 import os
 import signal
 import sys
+import time
 from collections.abc import Callable
 
 import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import Executor, ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException, MultiThreadedExecutor, TimeoutException
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from rclpy.timer import Timer
 
 from pickcell.params import ParameterError
@@ -40,16 +42,32 @@ def steady_timer(node: Node, period_s: float, callback: Callable[[], None]) -> T
     return node.create_timer(period_s, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
 
-def run(make_node: Callable[[], Node], threads: int = 1, spin: Callable[[Node, Executor], None] | None = None) -> None:
-    """rclpy.init -> node -> spin (``executor.spin()``, or ``spin(node, executor)``) until
-    Ctrl-C or shutdown -> clean up; a node whose parameters are refused exits with
-    EXIT_BAD_PARAMETERS and the reason on stderr."""
+def run(
+    make_node: Callable[[], Node],
+    threads: int = 1,
+    spin: Callable[[Node, Executor], None] | None = None,
+    executor_type: type[Executor] | None = None,
+    drain_s: float = 0.0,
+) -> None:
+    """rclpy.init -> node -> spin (``executor.spin()``, or ``spin(node, executor)``; the
+    executor an ``executor_type`` if given) until Ctrl-C or shutdown -> clean up; a node
+    whose parameters are refused exits with EXIT_BAD_PARAMETERS and the reason on stderr.
+    With ``drain_s`` > 0, SIGINT/SIGTERM first let the node take what already reached it
+    (until nothing is waiting, at most drain_s): a recorder keeps the messages queued at
+    its signal."""
     die_with_supervisor()
-    rclpy.init(args=sys.argv)
+    if drain_s > 0:
+        rclpy.init(args=sys.argv, signal_handler_options=SignalHandlerOptions.NO)
+        spin = drain_on_signal(drain_s)
+    else:
+        rclpy.init(args=sys.argv)
     node = None
     try:
         node = make_node()
-        executor = MultiThreadedExecutor(num_threads=threads) if threads > 1 else rclpy.executors.SingleThreadedExecutor()
+        if executor_type is not None:
+            executor = executor_type()
+        else:
+            executor = MultiThreadedExecutor(num_threads=threads) if threads > 1 else rclpy.executors.SingleThreadedExecutor()
         executor.add_node(node)
         if spin is None:
             executor.spin()
@@ -64,3 +82,25 @@ def run(make_node: Callable[[], Node], threads: int = 1, spin: Callable[[Node, E
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+
+
+def drain_on_signal(drain_s: float, poll_s: float = 0.1, idle_s: float = 0.05) -> Callable[[Node, Executor], None]:
+    """A spin that ends on SIGINT/SIGTERM after taking what is already queued: callbacks
+    run until none is ready for idle_s, or for at most drain_s after the signal."""
+    signalled: list[int] = []
+
+    def spin(node: Node, executor: Executor) -> None:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda number, _frame: signalled.append(number))
+        while not signalled and rclpy.ok():
+            executor.spin_once(timeout_sec=poll_s)
+        deadline = time.monotonic() + drain_s
+        while rclpy.ok() and time.monotonic() < deadline:
+            try:
+                handler, _, _ = executor.wait_for_ready_callbacks(timeout_sec=idle_s)
+            except TimeoutException:
+                return
+            handler()
+            handler.result()
+
+    return spin

@@ -1,7 +1,7 @@
-"""trainer: learns a pick policy from the cells of the node graph (dql, ursfo) or from
-demonstration bags (bc).
+"""trainer: learns a pick policy from the cells of the node graph (dql, ursfo, bco) or
+from demonstration bags (bc).
 
-dql / ursfo: the trainer resets each cell (``/cell_<c>/reset_scene``, seeds first_seed,
+dql / ursfo / bco: the trainer resets each cell (``/cell_<c>/reset_scene``, seeds first_seed,
 first_seed + 1, ... in the order episodes start; with ``remote_cells``, also every cell of
 another command or host that shows up on the domain, ``/<host>/cell_<k>``: it waits for that
 many before the first episode, takes in later ones as they come, and gives the seed of an
@@ -11,11 +11,13 @@ and the next frame (s') into a transition, and feeds it to the run (replay, an u
 due, checkpoints): the core's ``RLRun``, as in-process training. The cells' ``policy``
 nodes act with the trainer's newest weights (``actor.safetensors`` in out_dir, announced on
 ``/cell_<c>/policy/weights`` every ``sync_every`` steps, or its bytes on
-``policy/weights_data``) and its epsilon (set as their parameter); for ursfo the
-``discriminator`` node gets new weights too, each cell's reward node gets lambda2, and
-the trainer logs the reward service's (f, style, r_tot) of each transition. A cell that shows
-nothing for ``stall_timeout_s`` while it plays (its executor died and was started again:
-the reset or the episode's results are lost) starts its episode over with the same seed, the
+``policy/weights_data``) and its epsilon (set as their parameter), within the ``mask``
+recorded in the checkpoints (the policy nodes' own start-up parameter, set by the command
+that starts the cells: ``pickcell train``); for ursfo the ``discriminator`` node gets new
+weights too, each cell's reward node gets lambda2, and the trainer logs the reward
+service's (f, style, r_tot) of each transition. A cell that shows nothing for
+``stall_timeout_s`` while it plays (its executor died and was started again: the reset or
+the episode's results are lost) starts its episode over with the same seed, the
 episode's results not yet learned from dropped; the trainer numbers episodes itself (by the
 executor's number and the seed), as a new executor counts from 1 again. The schedules go
 out again with every weight announcement, so that a policy or reward node started again
@@ -25,14 +27,27 @@ itself recomputes r_tot with its current D for every minibatch. The trainer spin
 results never queue behind updates. It exits when ``steps`` environment steps are done, after
 a last checkpoint.
 
+What the cells send is not trusted (anything on the domain can publish on their topics and
+serve their services): frames and camera_info are taken only from the cell's own camera
+node, results and episode events only from its executor (publisher GIDs, ``pickcell.senders``);
+every result is checked against its episode (``CellTransitions.refusal``) and every end
+event's attempts against its results; an episode begins on its executor's STARTED event of
+the seed asked for, not on the reset's answer, and a refused reset is logged, not the end of
+the run. A cell of another command counts only once a reset of it started an episode; one
+that refuses or stays silent is dropped, and the run gives up (exit code 1, naming what it
+found) after ``cells_wait_s`` without the cells asked for. Each refusal is counted by sender
+and field, logged rate-limited, and the counts end up in metrics.jsonl (``refused``).
+
 bc: trains on the bags in ``demos`` for ``steps`` updates, announcing each checkpoint on
 ``policy/weights`` so that a running policy node picks it up.
 """
 
 from __future__ import annotations
 
+import math
 import re
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -42,6 +57,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.subscription import Subscription
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 from std_msgs.msg import Header, String
 from tqdm import tqdm
@@ -59,21 +75,25 @@ from pickcell.conversions import (
     received_image,
 )
 from pickcell.params import Param, ParameterError, declare_all
-from pickcell.qos import LATCHED, LATCHED_LAST, RESULTS
-from pickcell.weights import TRANSPORTS, weights_messages
+from pickcell.qos import LATCHED, LATCHED_LAST, RESULTS_TAKEN
+from pickcell.senders import Publishers, SenderExecutor, only_from, sender_subscription
+from pickcell.weights import TRANSPORTS, WEIGHTS_KEY, key_param, weights_messages
 from pickcell_core.learning import checkpoint
+from pickcell_core.learning.bco import INVERSE_FROM
 from pickcell_core.learning.device import DEVICES, resolve_device, seed_everything, set_threads
 from pickcell_core.learning.evaluate import EVAL_FIRST_SEED
+from pickcell_core.learning.mask import MASKS
 from pickcell_core.learning.presets import CRITICS, EXPLORATIONS, LOSSES
 from pickcell_core.learning.schedules import LAMBDA2_SCHEDULES
 from pickcell_core.learning.train import RLRun, make_rl_learner
 from pickcell_core.learning.transitions import FRAMES_KEPT, CellTransitions, PickRecord, Transition
+from pickcell_core.refusals import Refusal, Refusals
 from pickcell_core.sim import constants as C
 from pickcell_core.task import FAILURE_RULES
 from pickcell_interfaces.msg import EpisodeEvent, PickResult, Weights
 from pickcell_interfaces.srv import ComputeReward, ResetScene
 
-ALGORITHMS = ("bc", "dql", "ursfo")
+ALGORITHMS = ("bc", "dql", "ursfo", "bco")
 LAST_FRAME_WAIT_S = 5.0  # an ended episode's last frame (s' of its last step) is waited for this long once nothing else is pending
 RESULTS_LOST_S = 60.0  # an ended episode whose results have not all come by then lost some (e.g. its executor restarted)
 # A wait that returns at once does not see a subscription ready again right after a take
@@ -82,7 +102,7 @@ POLL_S = 0.002
 PARAMS = (
     Param("algorithm", "dql", "What to learn", choices=ALGORITHMS),
     Param("out_dir", "runs/trainer", "Checkpoints, metrics.jsonl, TensorBoard events; a run resumes from here"),
-    Param("steps", 200_000, "Environment steps (dql, ursfo) or updates (bc)", 1, 10**9),
+    Param("steps", 200_000, "Environment steps (dql, ursfo, bco) or updates (bc)", 1, 10**9),
     Param("cells", 1, "Cells of this graph to learn from: /cell_0 ... /cell_<cells-1>", 0, 16),
     Param("remote_cells", 0, "Cells of other commands or hosts (pickcell cells) to wait for; later ones join too", 0, 256),
     Param("mode", "side", "Pick mode of the training episodes", choices=C.MODES),
@@ -98,6 +118,7 @@ PARAMS = (
     Param("seed_steps", 100, "Uniformly random picks before the first update", 0, 10**9),
     Param("update_every", 2, "Environment steps per update", 1, 10**6),
     Param("failure", "discard", "Failure rule of the cells (their executors' parameter), kept in the checkpoints", choices=FAILURE_RULES),
+    Param("mask", "none", "Pixels the cells' policies may pick (their policy nodes' parameter), kept in the checkpoints", choices=MASKS),
     Param("critic", "clipped_double_q", "clipped_double_q (public code) or double_dqn (van Hasselt)", choices=CRITICS),
     Param("exploration", "boltzmann", "boltzmann (softmax of Q / temperature) or epsilon (-greedy)", choices=EXPLORATIONS),
     Param("temperature", 1.0, "boltzmann: temperature", 1e-6, 1e6),
@@ -107,7 +128,11 @@ PARAMS = (
     Param("epsilon_end", 0.05, "... falling linearly to this", 0.0, 1.0),
     Param("epsilon_decay_steps", 20_000, "over this many environment steps", 0, 10**9),
     Param("augment", False, "Random rigid rotation + shift of s, a, s' (or image and pixel, bc)"),
-    Param("expert_obs", "", "ursfo: folder of expert episode bags (only the colour frames are read)"),
+    Param("expert_obs", "", "ursfo, bco: folder of expert episode bags (only the colour frames are read)"),
+    Param("max_expert_episodes", 0, "ursfo, bco: use only the first N expert bags (0: all)", 0, 10**6),
+    Param("inverse_from", "success", "bco: own transitions the inverse model learns from: success (f > 0) or all", choices=INVERSE_FROM),
+    Param("relabel_every", 50, "bco: updates between labellings of the expert pairs", 1, 10**9),
+    Param("policy_batch_size", 4, "bco: expert pairs per policy update (batch_size: own transitions per inverse-model update)", 1, 4096),
     Param("demos", "", "bc: folder of expert episode bags"),
     Param("max_demos", 0, "bc: use only the first N episode bags (0: all)", 0, 10**6),
     Param("lambda1", 1.0, "ursfo: weight of the task reward f", 0.0, 100.0),
@@ -118,6 +143,7 @@ PARAMS = (
     Param("checkpoint_every", 10_000, "Steps between checkpoints", 1, 10**9),
     Param("keep_checkpoints", 0, "Checkpoints kept in out_dir, the newest (0: every one)", 0, 10**6),
     Param("stall_timeout_s", 30.0, "A playing cell that shows nothing for this long starts its episode over, s", 1.0, 3600.0),
+    Param("cells_wait_s", 600.0, "How long the run waits for the cells asked for (later: any cell) before it gives up, s", 1.0, 86400.0),
     Param(
         "image_transport",
         "raw",
@@ -125,6 +151,7 @@ PARAMS = (
         choices=IMAGE_TRANSPORTS,
     ),
     Param("weights_transport", "path", "How weights reach the policy nodes: path (a file here) or data (over DDS)", choices=TRANSPORTS),
+    WEIGHTS_KEY,
     Param("sync_every", 50, "Steps between weight announcements to the policy (and discriminator) nodes", 1, 10**9),
     Param("torch_threads", 0, "Torch intra-op threads of the learner (0: every core)", 0, 256),
     Param("share_cores", True, "dql/ursfo: the learner takes one torch thread fewer for each cell that is playing"),
@@ -135,6 +162,15 @@ PARAMS = (
 REMOTE_CELL = re.compile(r"(/[A-Za-z][A-Za-z0-9_]*)*/cell_[0-9]+")  # the namespace of a cell, on any host
 RESET_TYPE = "pickcell_interfaces/srv/ResetScene"
 FIND_CELLS_S = 1.0  # how often the graph is looked through for cells that joined (remote_cells)
+RETRY_DROPPED_S = 60.0  # a candidate cell that was dropped is tried again after this long
+# The topics a cell's transitions come from and the node of the cell that alone may publish each.
+OWN_PUBLISHERS = {
+    "camera/color/image_raw": "camera",
+    "camera/color/image_raw" + COMPRESSED_SUFFIX: "camera",
+    "camera/color/camera_info": "camera",
+    "pick_result": "executor",
+    "episode": "executor",
+}
 
 
 class CellStream:
@@ -151,14 +187,21 @@ class CellStream:
         self.reset_future = None  # the reset asked for last
         self.progress_s = 0.0  # when the cell last showed progress: a reset sent or answered, a result (monotonic)
         self.picked = 0  # successes so far of the episode being learned from
+        self.learned = 0  # its transitions learned from so far
         self.resetting = False
         self.ended = False
         self.ended_s = 0.0  # when the episode's end was seen (monotonic)
         self.attempts = 0  # attempts of the ended episode (its end event's)
+        self.counted = False  # an episode of it began: it answers like a cell (a candidate until then)
+        self.gone = False  # dropped: it did not answer like a cell
+        self.started: dict[bytes, int] = {}  # executor GID -> newest episode number it announced
+        self.floor: dict[bytes, int] = {}  # the same when the last reset went out: a STARTED must be newer
+        self.subscriptions: dict[str, Subscription] = {}  # by topic (in its namespace); destroyed when it is dropped
+        self.sent_epsilon = self.sent_lambdas = None  # the schedules its nodes were sent last (lambdas: lambda1, lambda2)
 
     def playing(self) -> bool:
         """Its reset was asked for, or its episode runs: its processes are busy."""
-        return self.resetting or (self.transitions.episode is not None and not self.ended)
+        return not self.gone and (self.resetting or (self.transitions.episode is not None and not self.ended))
 
     def idle(self) -> bool:
         """No episode, or it ended and every one of its results (its end event says how many;
@@ -208,12 +251,17 @@ class TrainerNode(Node):
         self.frames_qos = QoSProfile(depth=FRAMES_KEPT, reliability=ReliabilityPolicy.BEST_EFFORT)
         self.cells: list[CellStream] = []
         self.weights_messages: list[Weights] = []  # (weights_transport data) the newest content's chunks, for cells that join
+        self.weights_key = key_param(p["weights_key"])  # (weights_transport data) signs them
         self.weights_path: Path | None = None
         self.disc_weights_pub = self.create_publisher(String, "/discriminator/weights", LATCHED)
         self.begun = False  # an episode was started (remote_cells: once that many cells were there)
-        self.sent_epsilon = self.sent_lambda2 = None
         self.wrong_cameras: set[int] = set()  # cells whose camera_info is not of obs_size
         self.dropped = 0
+        self.refusals = Refusals()  # what peers sent that was refused, by sender and field
+        self.senders = Publishers(self)  # the node of each publisher GID
+        self.dropped_ns: dict[str, float] = {}  # candidate cells dropped -> when (monotonic)
+        self.waiting_s = time.monotonic()  # since when the run waits for cells (cells_wait_s)
+        self.assembled = False  # every cell asked for counted once
         self.exit_code: int | None = None  # set by a callback that must stop the run
         self.bar = tqdm(total=p["steps"], initial=self.learner.step, unit="step", desc=p["algorithm"])
         self.publish_weights()
@@ -228,14 +276,17 @@ class TrainerNode(Node):
         """Learn from the cell in namespace ``ns`` too: its streams, services and parameter
         clients; it gets the newest weights at once."""
         c, cell = len(self.cells), CellStream(ns)
-        frames = f"{ns}/camera/color/image_raw"
-        if self.p["image_transport"] == "compressed":
-            self.create_subscription(CompressedImage, frames + COMPRESSED_SUFFIX, lambda m: self.on_frame(c, m), self.frames_qos)
-        else:
-            self.create_subscription(Image, frames, lambda m: self.on_frame(c, m), self.frames_qos)
-        self.create_subscription(CameraInfo, f"{ns}/camera/color/camera_info", lambda m: self.on_camera_info(c, m), LATCHED_LAST)
-        self.create_subscription(PickResult, f"{ns}/pick_result", lambda m: self.on_result(c, m), RESULTS)
-        self.create_subscription(EpisodeEvent, f"{ns}/episode", lambda m: self.on_episode(c, m), LATCHED)
+        compressed = self.p["image_transport"] == "compressed"
+        frames = "camera/color/image_raw" + (COMPRESSED_SUFFIX if compressed else "")
+        streams = (
+            (frames, CompressedImage if compressed else Image, self.on_frame, self.frames_qos),
+            ("camera/color/camera_info", CameraInfo, self.on_camera_info, LATCHED_LAST),
+            ("pick_result", PickResult, self.on_result, RESULTS_TAKEN),
+            ("episode", EpisodeEvent, self.on_episode, LATCHED),
+        )
+        for topic, msg_type, handle, qos in streams:
+            on_message = self.own(c, ns, topic, handle)
+            cell.subscriptions[topic] = sender_subscription(self, msg_type, f"{ns}/{topic}", on_message, qos)
         cell.reset_client = self.create_client(ResetScene, f"{ns}/reset_scene")
         cell.reward_client = self.create_client(ComputeReward, f"{ns}/compute_reward")
         cell.policy_params = AsyncParameterClient(self, f"{ns}/policy")
@@ -247,13 +298,61 @@ class TrainerNode(Node):
         if c >= self.p["cells"]:
             self.get_logger().info(f"{ns} joined: {len(self.cells)} cells")
 
+    def own(self, c: int, ns: str, topic: str, handle: Callable[[int, object, bytes], None]) -> Callable[[object, bytes], None]:
+        """The callback of cell ``c``'s (in ``ns``) ``topic``: ``handle(c, msg, gid)`` for a
+        message from the cell's own node (OWN_PUBLISHERS; gid: its publisher's); one from any
+        other publisher is refused and counted."""
+        full, own = f"{ns}/{topic}", f"{ns}/{OWN_PUBLISHERS[topic]}"
+
+        def mine(msg, gid: bytes) -> None:
+            if not self.cells[c].gone:
+                handle(c, msg, gid)
+
+        def foreign(sender: str) -> None:
+            self.refuse(full, sender, Refusal("publisher", f"not the cell's own {OWN_PUBLISHERS[topic]} ({own})"))
+
+        return only_from(self.senders, full, own, mine, foreign)
+
+    def refuse(self, topic: str, sender: str, refusal: Refusal) -> None:
+        """Count a refused message; log it (one line per sender and field every few seconds)."""
+        if self.refusals.note(sender, f"{topic} {refusal.field}", time.monotonic()):
+            n = self.refusals.counts[(sender, f"{topic} {refusal.field}")]
+            self.get_logger().warning(f"refused {topic} from {sender}: {refusal.reason} [{n} of this kind, {self.refusals.total()} in all]")
+
     def find_cells(self) -> None:
-        """Take in every cell on the domain (a reset_scene service in a namespace .../cell_<k>) not known yet."""
-        known = {cell.ns for cell in self.cells}
+        """Take in every candidate cell on the domain not known yet: a reset_scene service in a
+        namespace .../cell_<k> whose camera_info and episode come from its own camera and
+        executor. It counts as a cell once it started an episode (see ``on_episode``)."""
+        known = {cell.ns for cell in self.cells if not cell.gone}
+        now_s = time.monotonic()
         for name, types in self.get_service_names_and_types():
             ns = name.removesuffix("/reset_scene")
-            if ns != name and RESET_TYPE in types and ns not in known and REMOTE_CELL.fullmatch(ns):
+            if ns == name or RESET_TYPE not in types or ns in known or not REMOTE_CELL.fullmatch(ns):
+                continue
+            if now_s - self.dropped_ns.get(ns, -RETRY_DROPPED_S) >= RETRY_DROPPED_S and self.publishes_like_a_cell(ns):
                 self.add_cell(ns)
+
+    def publishes_like_a_cell(self, ns: str) -> bool:
+        """``ns``'s camera_info comes from its camera node and its episode events from its executor."""
+        for topic in ("camera/color/camera_info", "episode"):
+            nodes = {f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in self.get_publishers_info_by_topic(f"{ns}/{topic}")}
+            if f"{ns}/{OWN_PUBLISHERS[topic]}" not in nodes:
+                return False
+        return True
+
+    def drop_cell(self, c: int, why: str) -> None:
+        """Cell ``c`` did not answer like a cell: forget it (its seed goes to the next cell that
+        starts an episode), try it again after RETRY_DROPPED_S."""
+        cell = self.cells[c]
+        if cell.resetting:
+            self.redo.append(cell.seed)
+        cell.gone, cell.resetting = True, False
+        self.dropped_ns[cell.ns] = time.monotonic()
+        for sub in cell.subscriptions.values():
+            self.destroy_subscription(sub)
+        self.destroy_client(cell.reset_client)
+        self.destroy_client(cell.reward_client)
+        self.get_logger().warning(f"dropped {cell.ns} ({why}): it does not count as a cell; tried again in {RETRY_DROPPED_S:.0f} s")
 
     def meta(self) -> dict:
         """What the checkpoints carry besides the learner's state."""
@@ -262,6 +361,7 @@ class TrainerNode(Node):
             "obs_size": p["obs_size"],
             "mode": p["mode"],
             "failure": p["failure"],
+            "mask": p["mask"],
             "seeds_used": list(range(p["first_seed"], p["first_seed"] + self.next_episode)),
         }
 
@@ -270,11 +370,12 @@ class TrainerNode(Node):
         """Write actor.safetensors (Q network, and D for ursfo) and announce it to every cell
         (its path, or its bytes: weights_transport); the schedules go out again next (to
         nodes started again since)."""
-        self.sent_epsilon = self.sent_lambda2 = None
+        for cell in self.cells:
+            cell.sent_epsilon = cell.sent_lambdas = None
         path = checkpoint.save(self.out_dir / "actor", *self._actor_state())
         self.weights_path = path.resolve()
         if self.p["weights_transport"] == "data":  # the tensors themselves, for cells on other hosts
-            self.weights_messages = weights_messages(path, self.learner.step, self.get_clock().now().to_msg())
+            self.weights_messages = weights_messages(path, self.learner.step, self.get_clock().now().to_msg(), self.weights_key)
         for cell in self.cells:
             self.send_weights(cell)
         if self.p["algorithm"] == "ursfo":
@@ -296,20 +397,18 @@ class TrainerNode(Node):
         return tensors, meta | {"obs_size": self.p["obs_size"]}
 
     def send_schedules(self) -> None:
-        """Epsilon and temperature to the policy nodes, lambda2 to the reward nodes, when they change."""
+        """Epsilon and temperature to each cell's policy node, lambda1 and lambda2 to its reward
+        node (whose logged r_tot is then the learner's), when they change (for each cell whose
+        node answers)."""
         eps = (round(self.learner.epsilon(), 3), float(self.learner.temperature()))
-        policy_params = [cell.policy_params for cell in self.cells]
-        if eps != self.sent_epsilon and all(c.services_are_ready() for c in policy_params):
-            for client in policy_params:
-                client.set_parameters([Parameter("epsilon", value=float(eps[0])), Parameter("temperature", value=eps[1])])
-            self.sent_epsilon = eps
-        if self.p["algorithm"] == "ursfo":
-            lam = round(self.learner.lambda2(), 3)
-            reward_params = [cell.reward_params for cell in self.cells]
-            if lam != self.sent_lambda2 and all(c.services_are_ready() for c in reward_params):
-                for client in reward_params:
-                    client.set_parameters([Parameter("lambda2", value=float(lam))])
-                self.sent_lambda2 = lam
+        lam = (float(self.learner.cfg.lambda1), round(self.learner.lambda2(), 3)) if self.p["algorithm"] == "ursfo" else None
+        for cell in self.live_cells():
+            if eps != cell.sent_epsilon and cell.policy_params.services_are_ready():
+                cell.policy_params.set_parameters([Parameter("epsilon", value=float(eps[0])), Parameter("temperature", value=eps[1])])
+                cell.sent_epsilon = eps
+            if lam is not None and lam != cell.sent_lambdas and cell.reward_params.services_are_ready():
+                cell.reward_params.set_parameters([Parameter("lambda1", value=lam[0]), Parameter("lambda2", value=float(lam[1]))])
+                cell.sent_lambdas = lam
 
     # --- episodes
     def drive(self) -> None:
@@ -324,13 +423,51 @@ class TrainerNode(Node):
         self.send_schedules()
         if sum(len(cell.transitions.pending) for cell in self.cells) > C.ATTEMPTS_PER_EPISODE:
             return  # the cells together run at most an episode ahead of the learner
-        if not self.begun and len(self.cells) < self.p["cells"] + self.p["remote_cells"]:
+        if self.waited_too_long():
+            return
+        if not self.begun and len(self.live_cells()) < self.p["cells"] + self.p["remote_cells"]:
             return  # waiting for the cells asked for
         for c, cell in enumerate(self.cells):
+            if cell.gone:
+                continue
             if cell.playing() and time.monotonic() - cell.progress_s > self.p["stall_timeout_s"]:
                 self.start_over(c)
             elif cell.idle() and not cell.resetting and cell.reset_client.service_is_ready() and self.policy_listens(c):
                 self.start_episode(c)
+
+    def live_cells(self) -> list[CellStream]:
+        """The cells not dropped (candidates included)."""
+        return [cell for cell in self.cells if not cell.gone]
+
+    def waited_too_long(self) -> bool:
+        """True (and the run ends, exit code 1, saying what it found) once it has waited
+        cells_wait_s for the cells asked for to count (before they all did once) or, later,
+        for any cell that counts and whose reset service is there."""
+        target = 1 if self.assembled else self.p["cells"] + self.p["remote_cells"]
+        have = sum(cell.counted and cell.reset_client.service_is_ready() for cell in self.live_cells())
+        if have >= target:
+            self.assembled, self.waiting_s = True, time.monotonic()
+            return False
+        if time.monotonic() - self.waiting_s < self.p["cells_wait_s"]:
+            return False
+        waiting = [c for c, cell in enumerate(self.cells) if not cell.gone and not cell.counted]
+        candidates = "; ".join(f"{self.cells[c].ns}: {self.why_not_counted(c)}" for c in waiting)
+        self.get_logger().error(
+            f"gave up after {self.p['cells_wait_s']:.0f} s: {have} of the {target} cells asked for answer like cells "
+            f"(camera_info from its camera, episode events from its executor, a reset answered by an episode); "
+            f"candidates: {candidates or 'none'}; dropped: {', '.join(sorted(self.dropped_ns)) or 'none'}"
+        )
+        self.exit_code = 1
+        return True
+
+    def why_not_counted(self, c: int) -> str:
+        """Why candidate cell ``c`` has not started an episode."""
+        cell = self.cells[c]
+        if not cell.reset_client.service_is_ready():
+            return "its reset_scene is gone"
+        if cell.resetting:
+            return "its reset is not answered by an episode"
+        return "no policy node listens to its frames" if not self.policy_listens(c) else "not asked yet"
 
     def policy_listens(self, c: int) -> bool:
         topic = f"{self.cells[c].ns}/camera/color/image_raw"
@@ -346,22 +483,30 @@ class TrainerNode(Node):
             seed, self.next_episode = self.p["first_seed"] + self.next_episode, self.next_episode + 1
         self.begun = True
         cell.resetting, cell.seed, cell.key, cell.progress_s = True, seed, cell.key + 1, time.monotonic()
+        cell.floor = dict(cell.started)
         cell.reset_future = cell.reset_client.call_async(ResetScene.Request(seed=seed, mode=self.p["mode"]))
         cell.reset_future.add_done_callback(lambda f, c=c: self.on_reset(c, f))
 
     def on_reset(self, c: int, future) -> None:
+        """The reset's answer. Only the cell's executor's STARTED event begins the episode (a
+        second server on the service's name can answer first, either way); a refusal is
+        logged, and a candidate cell that refuses is dropped."""
         cell, answer = self.cells[c], future.result()
-        if future is not cell.reset_future:
-            return  # a reset given up on (and sent again)
+        if future is not cell.reset_future or not cell.resetting or cell.gone:
+            return  # a reset given up on (and sent again), or answered by the executor's event already
         if not answer.success:
-            self.get_logger().error(f"{cell.ns} refused the reset: {answer.message}")
-            self.exit_code = 1
-            return
-        cell.ended, cell.resetting, cell.progress_s = False, False, time.monotonic()
-        cell.keys[(answer.episode, cell.seed)] = cell.key
+            self.refuse(f"{cell.ns}/reset_scene", "its server", Refusal("success", f"the reset was refused: {answer.message[:200]!r}"))
+            if not cell.counted and c >= self.p["cells"]:
+                self.drop_cell(c, f"it refused a reset: {answer.message[:200]!r}")
+
+    def begin(self, c: int, episode: int) -> None:
+        """Cell ``c``'s executor started the episode asked for, numbered ``episode``."""
+        cell = self.cells[c]
+        cell.ended, cell.resetting, cell.progress_s, cell.counted = False, False, time.monotonic(), True
+        cell.keys[(episode, cell.seed)] = cell.key
         cell.seeds[cell.key] = cell.seed
         cell.transitions.start(cell.key)
-        self.get_logger().info(f"{cell.ns}: episode {answer.episode} started (seed {cell.seed})")
+        self.get_logger().info(f"{cell.ns}: episode {episode} started (seed {cell.seed})")
 
     def start_over(self, c: int) -> None:
         """Cell ``c`` showed nothing for stall_timeout_s while it played: its reset or its
@@ -369,6 +514,10 @@ class TrainerNode(Node):
         over with its seed, or, if the cell is gone (no reset service), leave the seed to the
         next cell that starts an episode."""
         cell = self.cells[c]
+        if cell.resetting and not cell.counted and c >= self.p["cells"]:
+            cell.reset_client.remove_pending_request(cell.reset_future)
+            self.drop_cell(c, f"no episode started in {self.p['stall_timeout_s']:.0f} s after its reset")
+            return
         if cell.resetting:
             cell.reset_client.remove_pending_request(cell.reset_future)
             lost = "its reset was not answered"
@@ -394,14 +543,26 @@ class TrainerNode(Node):
             return cell.key  # a result that came before the reset's answer
         return key
 
-    def on_episode(self, c: int, msg: EpisodeEvent) -> None:
-        cell = self.cells[c]
+    def on_episode(self, c: int, msg: EpisodeEvent, gid: bytes) -> None:
+        """The cell's executor started an episode (the one asked for, if it is of its seed and
+        newer than what it announced before the reset went out) or ended one."""
+        cell, topic = self.cells[c], f"{self.cells[c].ns}/episode"
+        if msg.event == EpisodeEvent.STARTED:
+            if cell.resetting and msg.seed == cell.seed and msg.episode > cell.floor.get(gid, 0):
+                self.begin(c, msg.episode)
+            cell.started[gid] = max(cell.started.get(gid, 0), msg.episode)
+            return
         key = self.episode_key(cell, msg.episode, msg.seed)
-        if msg.event == EpisodeEvent.ENDED and key is not None and key == cell.transitions.episode and not cell.ended:
-            cell.ended, cell.ended_s, cell.attempts = True, time.monotonic(), msg.attempts
+        if msg.event != EpisodeEvent.ENDED or key is None or key != cell.transitions.episode or cell.ended:
+            return
+        refusal = cell.transitions.end_refusal(msg.attempts)
+        if refusal is not None:
+            self.refuse(topic, f"{cell.ns}/executor", refusal)
+            return
+        cell.ended, cell.ended_s, cell.attempts = True, time.monotonic(), msg.attempts
 
     # --- transitions
-    def on_camera_info(self, c: int, msg: CameraInfo) -> None:
+    def on_camera_info(self, c: int, msg: CameraInfo, gid: bytes) -> None:
         """A cell whose camera sends another image size than the learner's obs_size is named
         (its frames are dropped: a network takes one input size)."""
         if (msg.height, msg.width) != (self.p["obs_size"],) * 2 and c not in self.wrong_cameras:
@@ -410,7 +571,8 @@ class TrainerNode(Node):
                 f"{self.cells[c].ns}'s camera sends {msg.height}x{msg.width} px images, this run learns on {self.p['obs_size']} px"
             )
 
-    def on_frame(self, c: int, msg: Image | CompressedImage) -> None:
+    def on_frame(self, c: int, msg: Image | CompressedImage, gid: bytes) -> None:
+        """A colour frame of the cell's camera, kept by its stamp (checked against this node's clock)."""
         try:
             if isinstance(msg, CompressedImage):
                 check_stamp(msg.header.stamp, self.get_clock().now().nanoseconds)
@@ -418,19 +580,31 @@ class TrainerNode(Node):
             else:
                 frame = received_image(msg, "rgb8", self.p["obs_size"], self.get_clock().now().nanoseconds)
         except ValueError as err:
-            self.get_logger().warning(f"dropped a {self.cells[c].ns} frame: {err}")
+            ns = self.cells[c].ns
+            self.refuse(f"{ns}/camera/color/image_raw", f"{ns}/camera", Refusal("image", str(err)))
             return
         self.cells[c].transitions.add_frame((msg.header.stamp.sec, msg.header.stamp.nanosec), frame.copy())
 
-    def on_result(self, c: int, msg: PickResult) -> None:
-        cell = self.cells[c]
+    def on_result(self, c: int, msg: PickResult, gid: bytes) -> None:
+        """A pick result of the cell's executor: checked against its episode (see
+        ``CellTransitions.refusal``), then queued for its transition."""
+        cell, topic = self.cells[c], f"{self.cells[c].ns}/pick_result"
+        sender = f"{cell.ns}/executor"
+        if msg.outcome == PickResult.REJECTED:
+            return  # a refused goal: nothing happened
         key = self.episode_key(cell, msg.episode, msg.seed)
-        if msg.outcome != PickResult.REJECTED and key is not None:
-            cell.progress_s = time.monotonic()
-            stamp = (msg.frame_stamp.sec, msg.frame_stamp.nanosec)
-            outcome = OUTCOME_NAMES.get(msg.outcome, "unknown")
-            record = PickRecord(key, msg.step, stamp, (msg.row, msg.col), msg.task_reward, outcome, msg.parcels_left, msg)
-            cell.transitions.add_result(record)
+        if key is None:
+            self.refuse(topic, sender, Refusal("episode", f"episode {msg.episode} of seed {msg.seed} is none this run started"))
+            return
+        stamp = (msg.frame_stamp.sec, msg.frame_stamp.nanosec)
+        outcome = OUTCOME_NAMES.get(msg.outcome, f"code {msg.outcome}")
+        record = PickRecord(key, msg.step, stamp, (msg.row, msg.col), msg.task_reward, outcome, msg.parcels_left, msg.accuracy_error_m, msg)
+        refusal = cell.transitions.refusal(record, self.p["obs_size"])
+        if refusal is not None:
+            self.refuse(topic, sender, refusal)
+            return
+        cell.progress_s = time.monotonic()
+        cell.transitions.add_result(record)
 
     # --- learning between callbacks
     def spin(self, executor: Executor) -> None:
@@ -482,12 +656,21 @@ class TrainerNode(Node):
         self.share_cores()
         if t.first:
             self.run.start_episode(t.obs, c)
-            cell.picked = 0
+            cell.picked = cell.learned = 0
         self.run.step(t.pixel, t.reward, t.next_obs, t.terminated, t.truncated, t.outcome, c)
         self.bar.update()
         cell.picked += t.outcome == "success"
+        cell.learned += 1
         if t.last:
-            self.get_logger().info(f"{cell.ns}: episode {t.record.episode} learned from ({t.record.step + 1} steps, {cell.picked} picked)")
+            steps = t.record.step + 1
+            self.get_logger().info(f"{cell.ns}: episode {t.record.episode} learned from ({steps} steps, {cell.picked} picked)")
+            if cell.learned < steps:
+                never = cell.subscriptions["pick_result"].sender_lost
+                lost = sum(n for gid, n in never.items() if self.senders.names.get(gid) == f"{cell.ns}/executor")
+                self.get_logger().warning(
+                    f"{cell.ns}: {steps - cell.learned} of episode {t.record.episode}'s {steps} steps were not learned from "
+                    f"(results of its executor never taken so far: {lost})"
+                )
             self.run.end_episode(cell.picked, cell.seeds.pop(t.record.episode, -1), c, cell.ns)
             self.bar.set_postfix(picked=cell.picked, eps=f"{self.learner.epsilon():.2f}")
         self.log_reward(c, t.obs, t.record.source, t.next_obs)
@@ -516,13 +699,18 @@ class TrainerNode(Node):
         future.add_done_callback(lambda f: self.log_reward_answer(step, c, f.result()))
 
     def log_reward_answer(self, step: int, c: int, answer: ComputeReward.Response) -> None:
-        if not answer.success:
-            self.get_logger().warning(f"{self.cells[c].ns}/compute_reward refused a transition: {answer.message}")
+        rewards = (answer.task_reward, answer.style_reward, answer.total_reward)
+        if not answer.success or not all(math.isfinite(r) for r in rewards):
+            why = answer.message[:200] if not answer.success else f"rewards {rewards} are not finite"
+            self.refuse(f"{self.cells[c].ns}/compute_reward", "its server", Refusal("answer", why))
             return
         self.run.log.log(step, "reward", {"task": answer.task_reward, "style": answer.style_reward, "total": answer.total_reward})
 
     def finish(self) -> None:
-        """Last checkpoint and weights; then stop the node."""
+        """Last checkpoint and weights, what was refused (metrics.jsonl 'refused'); then stop the node."""
+        if self.refusals.total():
+            self.run.log.log(self.learner.step, "refused", {"total": self.refusals.total(), **self.refusals.summary()})
+            self.get_logger().warning(f"refused {self.refusals.total()} messages: {self.refusals.summary()}")
         path = self.run.close()
         self.publish_weights()
         self.bar.close()
@@ -571,4 +759,4 @@ class TrainerNode(Node):
 
 def main() -> None:
     """ros2 run pickcell trainer"""
-    runtime.run(TrainerNode, spin=TrainerNode.spin)
+    runtime.run(TrainerNode, spin=TrainerNode.spin, executor_type=SenderExecutor)

@@ -9,6 +9,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from pickcell_core.learning.mask import mask_of
 from pickcell_core.policies.expert import ScriptedExpert
 from pickcell_core.sim.cell import PickingCell
 from pickcell_core.sim.primitives import Outcome, PickResult
@@ -85,12 +86,20 @@ def run_episode(
     mode: str,
     on_frame: Callable | None = None,
     failure: str = DEFAULT_FAILURE,
+    mask: str = "none",
 ) -> dict:
     """Reset ``cell`` with ``seed``/``mode``/``failure``, run the episode with ``policy`` (a name
-    of POLICIES, or a callable from the RGB observation to a pixel), summarise it."""
+    of POLICIES, or a callable from the RGB observation to a pixel; with ``mask`` workspace,
+    it is also given ``mask=`` the frame's workspace mask), summarise it."""
     start_s = time.perf_counter()
     cell.reset(seed, mode, failure=failure)
-    act = (lambda: policy(cell.frame.rgb)) if callable(policy) else make_policy(policy, cell, mode, seed)
+    mask_of(mask, cell.frame.depth_m)  # a bad name fails before the first pick
+    if not callable(policy):
+        act = make_policy(policy, cell, mode, seed)
+    elif mask == "none":
+        act = lambda: policy(cell.frame.rgb)  # noqa: E731
+    else:
+        act = lambda: policy(cell.frame.rgb, mask=mask_of(mask, cell.frame.depth_m))  # noqa: E731
     if on_frame:
         on_frame(cell.frame)
     while not cell.done:

@@ -4,7 +4,7 @@ A bag folder holds one rosbag2 directory per episode (as `pickcell record-expert
 the recorder node write them). Message types are read from the bags themselves
 (rosbags' AnyReader), so no ROS install is needed. Bags of episodes that did not end
 (marked incomplete by the recorder) are left out with a warning naming them; a bag that
-cannot be read is a ValueError naming it.
+cannot be read, or whose pick pixel lies outside its frame, is a ValueError naming it.
 
 - Demonstrations (BC): each pick result paired with the colour frame it was chosen on
   (the result's ``frame_stamp``).
@@ -24,7 +24,7 @@ from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.rosbag2 import ReaderError
 from rosbags.serde import SerdeError
 
-from pickcell_core.data.bags import is_complete
+from pickcell_core.data.bags import is_complete, is_repair_leftover
 
 COLOR_TOPIC = "camera/color/image_raw"
 RESULT_TOPIC = "pick_result"
@@ -45,11 +45,12 @@ class Demonstrations:
 def episode_bags(folder: Path) -> list[Path]:
     """Every rosbag2 directory of a whole episode under ``folder`` (sorted), or
     FileNotFoundError; incomplete ones and directories without metadata (a killed
-    recorder's: ``pickcell bag repair``) are named in a warning."""
+    recorder's: ``pickcell bag repair``) are named in a warning; a repaired bag's kept
+    original (``<name>.orig``) is not one."""
     folder = Path(folder)
     found = sorted(p.parent for p in folder.rglob("metadata.yaml"))
     bags = [b for b in found if is_complete(b)]
-    unfinished = sorted({p.parent for p in folder.rglob("*.mcap")} - set(found))
+    unfinished = sorted({p.parent for p in folder.rglob("*.mcap") if not is_repair_leftover(p.parent)} - set(found))
     if len(bags) < len(found) or unfinished:
         names = [b.name for b in found if b not in bags] + [f"{b.name} (no metadata.yaml: pickcell bag repair)" for b in unfinished]
         warnings.warn(f"left out {len(names)} incomplete episode bag(s) under {folder}: {', '.join(names)}", stacklevel=2)
@@ -113,7 +114,13 @@ def demonstrations(folder: Path, max_episodes: int | None = None) -> Demonstrati
             key = (result.frame_stamp.sec, result.frame_stamp.nanosec)
             if key not in frames:
                 raise ValueError(f"bag {bag}: the frame of pick step {result.step} (stamp {key[0]}.{key[1]:09d}) was not recorded")
-            obs.append(_image(frames[key]))
+            image = _image(frames[key])
+            if not (result.row < image.shape[0] and result.col < image.shape[1]):
+                raise ValueError(
+                    f"bag {bag}: pick step {result.step} chose pixel ({result.row}, {result.col}), outside its "
+                    f"{image.shape[0]} x {image.shape[1]} px frame"
+                )
+            obs.append(image)
             pixels.append((result.row, result.col))
         episodes += 1
     return Demonstrations(np.stack(obs), np.array(pixels, dtype=np.int64), episodes)

@@ -10,6 +10,7 @@ a half-written pair: tensors through safetensors, the rest as JSON; no Python ob
 from __future__ import annotations
 
 import json
+import math
 import os
 import tempfile
 from collections.abc import Iterator
@@ -21,7 +22,12 @@ from safetensors import SafetensorError
 from safetensors.torch import load as load_tensors
 from safetensors.torch import load_file, save_file
 
+from pickcell_core.sim.constants import DEFAULT_OBS_SIZE_PX
+from pickcell_core.task import DEFAULT_FAILURE, FAILURE_RULES
+
 SUFFIX = ".safetensors"
+OBS_SIZES = range(16, 1025)  # the observation sides a checkpoint can be trained on (the command line's --obs-size)
+HEADER_MAX_BYTES = 100 * 2**20  # safetensors' own limit on its JSON header
 
 
 class CheckpointMismatchError(ValueError):
@@ -72,7 +78,57 @@ def load(path: Path, device: str | torch.device = "cpu") -> tuple[dict[str, torc
         raise CheckpointReadError(f"checkpoint {str(path)[:200]} cannot be read: {err}") from err
     if not isinstance(meta, dict):
         raise CheckpointReadError(f"checkpoint {path}: its metadata {meta_path.name} is not a JSON object")
-    return tensors, meta
+    return tensors, check_meta(meta, str(meta_path))
+
+
+def read_meta(path: Path) -> dict:
+    """The checked metadata (``check_meta``) of a checkpoint, from its .json sidecar alone (no
+    tensor is read): what a command checks before it starts any work. FileNotFoundError naming
+    what is missing, CheckpointReadError for a file that cannot be read or a bad field."""
+    path = Path(path)
+    path = path if path.suffix == SUFFIX else path.with_suffix(SUFFIX)
+    meta_path = path.with_suffix(".json")
+    for p in (path, meta_path):
+        if not p.is_file():
+            raise FileNotFoundError(f"checkpoint file {str(p)[:200]} does not exist")
+    try:
+        meta = json.loads(meta_path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise CheckpointReadError(f"checkpoint {str(path)[:200]} cannot be read: {err}") from err
+    if not isinstance(meta, dict):
+        raise CheckpointReadError(f"checkpoint {path}: its metadata {meta_path.name} is not a JSON object")
+    return check_meta(meta, str(meta_path))
+
+
+def _is_int(value: object) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def check_meta(meta: dict, source: str) -> dict:
+    """``meta`` if the fields its readers use have the types and ranges a trainer writes: an
+    algorithm name, a step >= 0, an obs_size of OBS_SIZES px, a failure rule, the seeds used
+    (integers >= 0), a network of a positive finite width and >= 1 input channels (absent
+    optional fields are fine). Else CheckpointReadError naming ``source`` and the field: a
+    sidecar edited by hand or written by another program is refused on read, not used."""
+    network = meta.get("network", {})
+    shape = network if isinstance(network, dict) else {}  # (a network that is no object fails first)
+    width, channels = shape.get("width", 1.0), shape.get("in_channels", 3)
+    seeds, size = meta.get("seeds_used", []), meta.get("obs_size", DEFAULT_OBS_SIZE_PX)
+    checks = (
+        ("algorithm", isinstance(meta.get("algorithm"), str) and 0 < len(meta["algorithm"]) <= 40, "a name"),
+        ("step", _is_int(meta.get("step", 0)) and meta.get("step", 0) >= 0, "an integer >= 0"),
+        ("obs_size", _is_int(size) and size in OBS_SIZES, f"an integer {OBS_SIZES[0]}..{OBS_SIZES[-1]}"),
+        ("failure", meta.get("failure", DEFAULT_FAILURE) in FAILURE_RULES, " or ".join(FAILURE_RULES)),
+        ("seeds_used", isinstance(seeds, list) and all(_is_int(s) and s >= 0 for s in seeds), "a list of integers >= 0"),
+        ("network", isinstance(network, dict), "an object"),
+        ("network.width", isinstance(width, int | float) and not isinstance(width, bool) and 0 < width < math.inf, "a positive number"),
+        ("network.in_channels", _is_int(channels) and channels >= 1, "an integer >= 1"),
+    )
+    for name, good, wanted in checks:
+        if not good:
+            value = shape.get(name.removeprefix("network.")) if name.startswith("network.") else meta.get(name)
+            raise CheckpointReadError(f"checkpoint metadata {source[:200]}: {name} is {json.dumps(value)[:60]}, not {wanted}")
+    return meta
 
 
 def load_bytes(data: bytes, meta_json: str, source: str, device: str | torch.device = "cpu") -> tuple[dict[str, torch.Tensor], dict]:
@@ -85,6 +141,26 @@ def load_bytes(data: bytes, meta_json: str, source: str, device: str | torch.dev
     if not isinstance(meta, dict):
         raise CheckpointReadError(f"checkpoint {source}: its metadata is not a JSON object")
     return {k: v.to(device) for k, v in tensors.items()}, meta
+
+
+def read_header(data: bytes, source: str) -> tuple[dict[str, dict], int]:
+    """The tensor entries (dtype, shape, data_offsets) of the header at the start of a
+    .safetensors content, read without loading a tensor, and the content's length that the
+    header implies; CheckpointReadError if ``data`` does not start with a whole header."""
+    size = int.from_bytes(data[:8], "little") if len(data) >= 8 else -1
+    if not 0 < size <= min(len(data) - 8, HEADER_MAX_BYTES):
+        raise CheckpointReadError(f"checkpoint {source}: no safetensors header in its first {len(data)} bytes")
+    try:
+        header = json.loads(bytes(data[8 : 8 + size]))
+    except (UnicodeDecodeError, ValueError, RecursionError) as err:
+        raise CheckpointReadError(f"checkpoint {source}: its safetensors header is not JSON: {str(err)[:200]}") from err
+    entries = {k: v for k, v in header.items() if k != "__metadata__"} if isinstance(header, dict) else None
+    if entries is None or not all(isinstance(v, dict) for v in entries.values()):
+        raise CheckpointReadError(f"checkpoint {source}: its safetensors header is not an object of tensor entries")
+    ends = [v.get("data_offsets") for v in entries.values()]
+    if not all(isinstance(e, list) and len(e) == 2 and all(isinstance(x, int) and x >= 0 for x in e) for e in ends):
+        raise CheckpointReadError(f"checkpoint {source}: a tensor of its safetensors header has no data_offsets")
+    return entries, 8 + size + max((e[1] for e in ends), default=0)
 
 
 @contextmanager

@@ -147,11 +147,11 @@ class DQL:
         """Boltzmann temperature of exploring picks (0: arg-max)."""
         return self.cfg.temperature if self.cfg.exploration == "boltzmann" else 0.0
 
-    def act(self, obs: np.ndarray, explore: bool = True) -> tuple[int, int]:
-        """The pixel to pick: exploring while training, greedy otherwise."""
+    def act(self, obs: np.ndarray, explore: bool = True, mask: np.ndarray | None = None) -> tuple[int, int]:
+        """The pixel to pick (within ``mask``, if given): exploring while training, greedy otherwise."""
         if not explore:
-            return self.policy.act(obs)
-        return self.policy.act(obs, self.epsilon(), self.rng, self.temperature())
+            return self.policy.act(obs, mask=mask)
+        return self.policy.act(obs, self.epsilon(), self.rng, self.temperature(), mask=mask)
 
     def update_due(self) -> bool:
         """True if an update follows the current environment step."""

@@ -29,17 +29,19 @@ def evaluate(
     obs_size: int = C.DEFAULT_OBS_SIZE_PX,
     on_scene: Callable[[dict], None] | None = None,
     failure: str = DEFAULT_FAILURE,
+    mask: str = "none",
 ) -> dict:
     """Run ``scenes`` episodes (seeds first_seed, first_seed + 1, ...) with ``act`` (RGB
-    observation -> pixel) under the failure rule ``failure``; parcels picked and the return
-    (sum of f: the paper's Fig. 3), per scene and in total."""
+    observation -> pixel; with ``mask`` workspace, also given ``mask=`` the frame's workspace
+    mask) under the failure rule ``failure``; parcels picked and the return (sum of f: the
+    paper's Fig. 3), per scene and in total."""
     if scenes < 1:
         raise ValueError(f"scenes must be at least 1, got {scenes}")
     cell = PickingCell(obs_size)
     per_scene = []
     try:
         for seed in range(first_seed, first_seed + scenes):
-            episode = run_episode(cell, act, seed, mode, failure=failure)
+            episode = run_episode(cell, act, seed, mode, failure=failure, mask=mask)
             row = {key: episode[key] for key in ("seed", "picked", "return", "attempts", "outcomes")}
             per_scene.append(row)
             if on_scene:

@@ -20,6 +20,7 @@ STAGES = ((64, 1, False), (128, 2, False), (256, 2, False), (512, 2, False), (25
 HEAD_CHANNELS = 16
 STEM_CHANNELS = 64
 DOWNSAMPLE = 8  # the image side must be a multiple of this
+MIN_WIDTH, MAX_WIDTH = 0.15, 4.0  # the widths a trainer builds (narrower crashes oneDNN)
 
 
 def scaled(channels: int, width: float) -> int:
@@ -44,6 +45,18 @@ class Bottleneck(nn.Module):
         return F.relu(y) if self.activation else y
 
 
+def block_plan(width: float) -> list[tuple[int, int, int, int, bool, bool, bool]]:
+    """The network's bottleneck blocks at ``width``, in order: (in channels, channels, out
+    channels, stride, projected shortcut, activation, upsample before)."""
+    plan, ch_in = [], scaled(STEM_CHANNELS, width)
+    for channels, stride, upsample in STAGES:
+        ch = scaled(channels, width)
+        plan += [(ch_in, ch, ch, stride, True, True, upsample), (ch, ch, ch, 1, False, True, False)]
+        ch_in = ch
+    head = scaled(HEAD_CHANNELS, width)
+    return [*plan, (ch_in, head, 1, 1, True, False, True), (1, head, 1, 1, False, False, False)]
+
+
 class QMapNet(nn.Module):
     """ResNet43-8s: (B, 3, H, W) float images in [0, 1] -> (B, H, W) per-pixel values."""
 
@@ -52,19 +65,10 @@ class QMapNet(nn.Module):
         if not 0.0 < width <= 4.0:
             raise ValueError(f"width must be in (0, 4], got {width}")
         self.width, self.in_channels = float(width), in_channels
-        stem = scaled(STEM_CHANNELS, width)
-        self.stem = nn.Conv2d(in_channels, stem, 3, padding=1)
-        self.upsample_before = []
-        blocks, ch_in = [], stem
-        for channels, stride, upsample in STAGES:
-            ch = scaled(channels, width)
-            blocks += [Bottleneck(ch_in, ch, ch, stride, project=True), Bottleneck(ch, ch, ch)]
-            self.upsample_before += [upsample, False]
-            ch_in = ch
-        head = scaled(HEAD_CHANNELS, width)
-        blocks += [Bottleneck(ch_in, head, 1, project=True, activation=False), Bottleneck(1, head, 1, activation=False)]
-        self.upsample_before += [True, False]
-        self.blocks = nn.ModuleList(blocks)
+        self.stem = nn.Conv2d(in_channels, scaled(STEM_CHANNELS, width), 3, padding=1)
+        plan = block_plan(width)
+        self.upsample_before = [b[6] for b in plan]
+        self.blocks = nn.ModuleList(Bottleneck(i, c, o, stride, project=p, activation=a) for i, c, o, stride, p, a, _ in plan)
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
         if images.ndim != 4 or images.shape[1] != self.in_channels:
@@ -81,6 +85,20 @@ class QMapNet(nn.Module):
     def shape(self) -> dict:
         """What a checkpoint must match to load into this network."""
         return {"network": "resnet43_8s", "width": self.width, "in_channels": self.in_channels}
+
+
+def tensor_shapes(width: float, in_channels: int = 3) -> dict[str, tuple[int, ...]]:
+    """The shapes of a QMapNet's state-dict tensors at ``width``, from its block plan: no
+    network is built, no memory allocated."""
+    stem = scaled(STEM_CHANNELS, width)
+    shapes = {"stem.weight": (stem, in_channels, 3, 3), "stem.bias": (stem,)}
+    for b, (ch_in, ch, ch_out, _, project, _, _) in enumerate(block_plan(width)):
+        convs = {"conv1": (ch, ch_in, 1), "conv2": (ch, ch, 3), "conv3": (ch_out, ch, 1)} | (
+            {"shortcut": (ch_out, ch_in, 1)} if project else {}
+        )
+        for name, (out, inp, k) in convs.items():
+            shapes |= {f"blocks.{b}.{name}.weight": (out, inp, k, k), f"blocks.{b}.{name}.bias": (out,)}
+    return shapes
 
 
 def to_input(rgb_u8: torch.Tensor) -> torch.Tensor:

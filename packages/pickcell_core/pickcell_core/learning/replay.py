@@ -9,7 +9,10 @@ stored; a shaped reward is computed from it per sampled minibatch. Several cells
 feed one buffer at once: each is a ``stream`` with its own current observation. An
 episode ends with a step that either terminated it (the wall is empty: no bootstrap
 beyond, stored) or truncated it (the attempt budget: the next observation still has a
-value, so nothing is stored but the end of the frame chain).
+value, so nothing is stored but the end of the frame chain). ``state``/``load_state``
+turn the whole memory (compressed frames as they are, indices, random state) into tensors
+and JSON for a checkpoint-like file beside the run's checkpoints, so a resumed run samples
+what it would have sampled.
 """
 
 from __future__ import annotations
@@ -19,8 +22,10 @@ import zlib
 from dataclasses import dataclass
 
 import numpy as np
+import torch
 
 ZLIB_LEVEL = 1
+INDEX_ARRAYS = ("obs_ids", "next_ids", "actions", "rewards", "terminated")
 
 
 @dataclass
@@ -117,3 +122,40 @@ class ReplayBuffer:
         frames = sum(sys.getsizeof(b) for b in self.frames.values()) + sys.getsizeof(self.frames)
         arrays = sum(a.nbytes for a in (self.obs_ids, self.next_ids, self.actions, self.rewards, self.terminated))
         return frames + arrays
+
+    def state(self) -> tuple[dict[str, torch.Tensor], dict]:
+        """The memory as tensors (the compressed frames back to back, their numbers and
+        lengths, the index arrays) and JSON metadata (sizes, counters, random state). The
+        streams' episodes in progress are not kept: a resumed run starts new episodes."""
+        numbers = sorted(self.frames)
+        blobs = [self.frames[n] for n in numbers]
+        tensors = {
+            "frame_numbers": torch.tensor(numbers, dtype=torch.int64),
+            "frame_lengths": torch.tensor([len(b) for b in blobs], dtype=torch.int64),
+            "frame_bytes": torch.frombuffer(bytearray(b"".join(blobs) or b"\0"), dtype=torch.uint8),
+        }
+        tensors |= {name: torch.from_numpy(getattr(self, name).copy()) for name in INDEX_ARRAYS}
+        meta = {"capacity": self.capacity, "frame_shape": list(self.frame_shape), "added": self.added}
+        meta |= {"next_frame": self.next_frame, "oldest_frame": self.oldest_frame, "rng": self.rng.bit_generator.state}
+        return tensors, meta
+
+    def load_state(self, tensors: dict[str, torch.Tensor], meta: dict) -> None:
+        """Restore what ``state`` gave; ValueError if it is a memory of another capacity or
+        frame shape, or its parts do not fit together."""
+        if meta.get("capacity") != self.capacity or meta.get("frame_shape") != list(self.frame_shape):
+            raise ValueError(
+                f"the saved replay holds {meta.get('capacity')} transitions of {meta.get('frame_shape')} frames, "
+                f"this run's {self.capacity} of {list(self.frame_shape)}"
+            )
+        numbers, lengths = tensors["frame_numbers"].numpy(), tensors["frame_lengths"].numpy()
+        data = tensors["frame_bytes"].numpy().tobytes()
+        sized = all(tensors[name].shape[0] == self.capacity for name in INDEX_ARRAYS)
+        if len(numbers) != len(lengths) or int(lengths.sum()) > len(data) or not sized:
+            raise ValueError("the saved replay's frames and indices do not fit together")
+        ends = np.cumsum(lengths)
+        self.frames = {int(n): data[end - length : end] for n, length, end in zip(numbers, lengths, ends, strict=True)}
+        for name in INDEX_ARRAYS:
+            getattr(self, name)[:] = tensors[name].numpy()
+        self.added, self.next_frame, self.oldest_frame = int(meta["added"]), int(meta["next_frame"]), int(meta["oldest_frame"])
+        self.current = {}
+        self.rng.bit_generator.state = meta["rng"]

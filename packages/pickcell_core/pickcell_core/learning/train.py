@@ -1,9 +1,11 @@
-"""Training loops (no ROS): BC from demonstrations; DQL/URSfO as an ``RLRun`` fed with
+"""Training loops (no ROS): BC from demonstrations; DQL/URSfO/BCO as an ``RLRun`` fed with
 transitions, here by an in-process PickingCell (the trainer node feeds it from the graph).
 
 All resume from the newest checkpoint in the output folder (step, weights, optimiser,
-random state, lambda2 through the step). The replay memory is not persisted: after a
-resume it refills, and updates wait until it holds ``seed_steps`` transitions again.
+random state, lambda2 through the step). The RL runs also keep their replay memory beside
+the checkpoints (``replay.safetensors`` + ``.json``, its frames compressed as in memory,
+rewritten with every checkpoint): a resumed run samples what it would have sampled. The
+episode in progress at the interruption is started again.
 Training episodes take seeds first_seed, first_seed + 1, ... (below the evaluation range).
 """
 
@@ -21,12 +23,14 @@ from pickcell_core.data.demos import Demonstrations
 from pickcell_core.learning import checkpoint
 from pickcell_core.learning.bc import BC
 from pickcell_core.learning.evaluate import EVAL_FIRST_SEED, evaluate
+from pickcell_core.learning.mask import mask_of
 from pickcell_core.learning.replay import ReplayBuffer
 from pickcell_core.learning.runlog import RunLog
 from pickcell_core.sim.cell import PickingCell
 from pickcell_core.task import DEFAULT_FAILURE
 
 LOG_EVERY = 10
+REPLAY_NAME = "replay"  # <out_dir>/replay.safetensors + .json: the replay memory of the newest checkpoint
 
 
 def train_bc(
@@ -64,28 +68,31 @@ def train_bc(
 
 
 def make_rl_learner(algorithm: str, options: dict, obs_size: int, device, expert_obs: Path | None = None):
-    """A DQL (dql) or URSfO (ursfo, with the expert pairs of the bags in ``expert_obs``)
-    from config ``options`` (DQLConfig / URSfOConfig fields; others are ignored)."""
+    """A DQL (dql), URSfO (ursfo) or BCO (bco) learner from config ``options`` (DQLConfig /
+    URSfOConfig / BCOConfig fields; others are ignored); ursfo and bco learn from the expert
+    pairs of the bags in ``expert_obs`` (their colour frames only)."""
     from dataclasses import fields
 
     from pickcell_core.data.demos import expert_observations, expert_pairs
+    from pickcell_core.learning.bco import BCO, BCOConfig
     from pickcell_core.learning.dql import DQL, DQLConfig
     from pickcell_core.learning.ursfo import URSfO, URSfOConfig
 
-    if algorithm not in ("dql", "ursfo"):
-        raise ValueError(f"algorithm must be dql or ursfo, got {algorithm!r}")
-    cls = DQLConfig if algorithm == "dql" else URSfOConfig
+    configs = {"dql": DQLConfig, "ursfo": URSfOConfig, "bco": BCOConfig}
+    if algorithm not in configs:
+        raise ValueError(f"algorithm must be one of {', '.join(configs)}, got {algorithm!r}")
+    cls = configs[algorithm]
     cfg = cls(**{f.name: options[f.name] for f in fields(cls) if f.name in options})
     if algorithm == "dql":
         if expert_obs is not None:
-            raise ValueError("expert observations are for ursfo; dql learns from the task reward only")
+            raise ValueError("expert observations are for ursfo and bco; dql learns from the task reward only")
         return DQL(cfg, device)
     if expert_obs is None:
-        raise ValueError("ursfo needs expert observations: a folder of expert episode bags")
-    obs, nxt = expert_pairs(expert_observations(expert_obs))
+        raise ValueError(f"{algorithm} needs expert observations: a folder of expert episode bags")
+    obs, nxt = expert_pairs(expert_observations(expert_obs, options.get("max_expert_episodes") or None))
     if obs.shape[1] != obs_size:
         raise ValueError(f"expert frames are {obs.shape[1]} px, training runs at {obs_size} px")
-    learner = URSfO(cfg, obs_size, device)
+    learner = URSfO(cfg, obs_size, device) if algorithm == "ursfo" else BCO(cfg, device)
     learner.set_expert(obs, nxt)
     return learner
 
@@ -112,10 +119,11 @@ class EpisodeStats:
 
 
 class RLRun:
-    """What each transition does to a DQL/URSfO run, wherever the transitions come from
+    """What each transition does to a DQL/URSfO/BCO run, wherever the transitions come from
     (an in-process cell here, the cells of the node graph in the trainer node): into the
     replay, an update when one is due, metrics, a checkpoint every ``checkpoint_every`` steps.
-    Resumes from the newest readable checkpoint in ``out_dir``; the replay starts empty.
+    Resumes from the newest readable checkpoint in ``out_dir``, with the replay memory saved
+    with it (``REPLAY_NAME``; a replay of another step is left and the memory starts empty).
     Only the ``keep_checkpoints`` newest checkpoints stay (0: all)."""
 
     def __init__(
@@ -126,6 +134,8 @@ class RLRun:
         resumed = self.log.resume(learner) or {}
         self.episodes = int(resumed.get("episodes", 0))  # episodes finished, over every cell
         self.replay = ReplayBuffer(learner.cfg.replay_size, (obs_size, obs_size, 3), seed=learner.cfg.seed + self.episodes)
+        if resumed:
+            self._load_replay()
         self.warm_up = max(learner.cfg.batch_size, learner.cfg.seed_steps)
         self.stats: dict[int, EpisodeStats] = {}  # stream -> its episode so far
         self.last_checkpoint: Path | None = None
@@ -168,9 +178,24 @@ class RLRun:
         self.episodes += 1
 
     def save(self) -> Path:
-        """Checkpoint now (learner state + ``meta()``)."""
+        """Checkpoint now (learner state + ``meta()``), then the replay memory beside it."""
         self.last_checkpoint = self.log.save(self.learner, self.meta() | {"episodes": self.episodes})
+        tensors, meta = self.replay.state()
+        checkpoint.save(self.log.out_dir / REPLAY_NAME, tensors, meta | {"algorithm": "replay", "step": self.learner.step})
         return self.last_checkpoint
+
+    def _load_replay(self) -> None:
+        """The replay memory of the resumed step, if it was saved (else it starts empty, said)."""
+        path = self.log.out_dir / f"{REPLAY_NAME}{checkpoint.SUFFIX}"
+        try:
+            tensors, meta = checkpoint.load(path)
+            if meta["step"] != self.learner.step:
+                raise ValueError(f"it is of step {meta['step']}, the checkpoint of step {self.learner.step}")
+            self.replay.load_state(tensors, meta)
+        except (FileNotFoundError, ValueError, KeyError) as err:
+            print(f"the replay memory starts empty: {path} cannot be used ({str(err)[:200]})", flush=True)
+            return
+        print(f"resumed the replay memory: {len(self.replay)} transitions", flush=True)
 
     def close(self) -> Path | None:
         """Checkpoint the final step if it is not yet; close the logs; the last checkpoint."""
@@ -195,10 +220,13 @@ def train_rl(
     progress: bool = True,
     failure: str = DEFAULT_FAILURE,
     keep_checkpoints: int = 0,
+    mask: str = "none",
 ) -> Path:
-    """DQL or URSfO (``learner``: DQL or URSfO) for ``steps`` environment steps on an
+    """An RL learner (``learner``: DQL, URSfO or BCO) for ``steps`` environment steps on an
     in-process cell under the failure rule ``failure``; evaluates greedily on ``eval_scenes``
-    fixed unseen scenes every ``eval_every`` steps."""
+    fixed unseen scenes every ``eval_every`` steps. ``mask`` workspace: every pick, exploring
+    or greedy, lies where the frame's depth says the workspace is (learning/mask.py)."""
+    mask_of(mask, np.zeros((obs_size, obs_size), np.float32))  # a bad name fails before the cell starts
     cell = PickingCell(obs_size)
     run = RLRun(
         learner,
@@ -209,6 +237,7 @@ def train_rl(
             "obs_size": obs_size,
             "mode": mode,
             "failure": failure,
+            "mask": mask,
             "seeds_used": list(range(first_seed, first_seed + run.episodes + 1)),
         },
         keep_checkpoints,
@@ -222,14 +251,14 @@ def train_rl(
         start_episode()
         with tqdm(total=steps, initial=learner.step, unit="step", desc=learner.algorithm, disable=not progress) as bar:
             while learner.step < steps:
-                attempt = cell.pick(learner.act(cell.frame.rgb))
+                attempt = cell.pick(learner.act(cell.frame.rgb, mask=mask_of(mask, cell.frame.depth_m)))
                 run.step(attempt.pixel, attempt.reward, cell.frame.rgb, cell.terminated, cell.truncated, attempt.result.outcome.value)
                 if cell.done:
                     run.end_episode(cell.episode.picked, first_seed + run.episodes)
                     bar.set_postfix(picked=cell.episode.picked)
                     start_episode()
                 if eval_every and learner.step % eval_every == 0:
-                    result = evaluate(lambda obs: learner.policy.act(obs), eval_scenes, EVAL_FIRST_SEED, mode, obs_size, failure=failure)
+                    result = evaluate(learner.policy.act, eval_scenes, EVAL_FIRST_SEED, mode, obs_size, failure=failure, mask=mask)
                     run.log.log(
                         learner.step,
                         "eval",

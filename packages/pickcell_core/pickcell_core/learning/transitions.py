@@ -5,21 +5,32 @@ A pick result names the stamp of the frame its pixel was chosen on (s); s' is th
 frame after it. Results wait until their s' has arrived; a result whose s is no longer kept
 (or was never received) is dropped and counted. Results of an episode whose start has not
 been seen yet (the cell can answer its first pick before the learner reads the reset's
-answer) wait for it; those of episodes older than every one started are dropped. Pure
-Python: the trainer node feeds it from its subscriptions.
+answer) wait for it; those of episodes older than every one started are dropped.
+
+Nothing a peer sends reaches the learner unchecked: ``CellTransitions.refusal`` says why a
+result cannot be the next step of its episode (a pixel off the image, a step or a parcel
+count its episode cannot have, a reward that is not f of its outcome, a result of an episode
+that already ended), ``end_refusal`` the same of an episode's end. Pure Python: the trainer
+node feeds it from its subscriptions.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from pickcell_core.task import episode_end
+from pickcell_core.refusals import Refusal
+from pickcell_core.sim import constants as C
+from pickcell_core.sim.primitives import Outcome
+from pickcell_core.task import episode_end, task_reward
 
 FRAMES_KEPT = 200  # colour frames buffered per cell while the learner updates
 
 Stamp = tuple[int, int]  # (sec, nanosec): ordered
+OUTCOMES = tuple(o.value for o in Outcome)
+REWARD_TOLERANCE = 1e-5  # f travels as a float32
 
 
 @dataclass(frozen=True)
@@ -33,7 +44,28 @@ class PickRecord:
     reward: float  # the task reward f
     outcome: str  # an Outcome value
     parcels_left: int
+    accuracy_error_m: float = 0.0  # of a success; f = task_reward(success, accuracy_error_m)
     source: object = field(default=None, compare=False)  # what it came from (the trainer: its message)
+
+
+def record_refusal(record: PickRecord, size_px: int) -> Refusal | None:
+    """Why ``record`` cannot be a pick result of a cell whose images are ``size_px`` wide,
+    judged on its own fields (None if it can)."""
+    row, col = record.pixel
+    if record.outcome not in OUTCOMES:
+        return Refusal("outcome", f"outcome {record.outcome!r} is not one of {OUTCOMES}")
+    if not (0 <= row < size_px and 0 <= col < size_px):
+        return Refusal("row/col", f"pixel ({row}, {col}) lies outside the {size_px}x{size_px} px image")
+    if not 0 <= record.step < C.ATTEMPTS_PER_EPISODE:
+        return Refusal("step", f"step {record.step} is not in [0, {C.ATTEMPTS_PER_EPISODE})")
+    if not 0 <= record.parcels_left <= C.N_PARCELS:
+        return Refusal("parcels_left", f"parcels_left {record.parcels_left} is not in [0, {C.N_PARCELS}]")
+    if not 0 <= record.frame[1] < 10**9 or record.frame[0] < 0:
+        return Refusal("frame_stamp", f"frame stamp {record.frame} is not a time")
+    f = task_reward(record.outcome == Outcome.SUCCESS, record.accuracy_error_m)
+    if not math.isfinite(record.reward) or abs(record.reward - f) > REWARD_TOLERANCE:
+        return Refusal("task_reward", f"task_reward {record.reward} is not f = {f:.6f} of a {record.outcome} ({record.accuracy_error_m} m)")
+    return None
 
 
 @dataclass
@@ -70,6 +102,8 @@ class CellTransitions:
     last_out: int | None = None  # episode of the last transition that went out
     received: int = 0  # results of the newest episode received so far
     dropped: int = 0  # results whose frame was lost
+    last: dict[int, tuple[int, int]] = field(default_factory=dict)  # episode -> (step, parcels_left) of its newest result
+    closed: set[int] = field(default_factory=set)  # episodes whose last result came
 
     def start(self, episode: int) -> None:
         """A new episode of the cell began (its reset was answered). Results of earlier
@@ -100,10 +134,39 @@ class CellTransitions:
             for old in sorted(self.frames)[: len(self.frames) - self.frames_kept]:
                 del self.frames[old]
 
+    def refusal(self, record: PickRecord, size_px: int) -> Refusal | None:
+        """Why ``record`` cannot be the next result of its episode (None if it can: then
+        ``add_result`` it): a bad field (``record_refusal``), an episode that already ended, a
+        step that does not come after the newest one, or a parcel count the steps between
+        cannot give (an attempt takes at most one parcel away; the wall starts full)."""
+        bad = record_refusal(record, size_px)
+        if bad is not None:
+            return bad
+        if record.episode in self.closed:
+            return Refusal("episode", f"episode {record.episode} already ended")
+        step, left = self.last.get(record.episode, (-1, C.N_PARCELS))
+        if record.step <= step:
+            return Refusal("step", f"step {record.step} does not come after step {step} of its episode")
+        if not left - (record.step - step) <= record.parcels_left <= left:
+            after = f"{left} at step {step}" if step >= 0 else f"the full wall's {left}"
+            return Refusal("parcels_left", f"parcels_left {record.parcels_left} at step {record.step} after {after}")
+        return None
+
+    def end_refusal(self, attempts: int) -> Refusal | None:
+        """Why an end event of the newest episode with ``attempts`` attempts cannot be (None if
+        it can): more than an episode has, or fewer than its results already show."""
+        step, _ = self.last.get(self.episode, (-1, C.N_PARCELS)) if self.episode is not None else (-1, 0)
+        if not max(1, step + 1) <= attempts <= C.ATTEMPTS_PER_EPISODE:
+            return Refusal("attempts", f"attempts {attempts} is not in [{max(1, step + 1)}, {C.ATTEMPTS_PER_EPISODE}]")
+        return None
+
     def add_result(self, record: PickRecord) -> None:
-        """A pick result (rejected goals are not results: leave them out)."""
+        """A pick result (rejected goals are not results: leave them out; check it with ``refusal`` first)."""
         self.pending.append(record)
         self.received += record.episode == self.episode
+        self.last[record.episode] = (record.step, record.parcels_left)
+        if any(episode_end(record.step + 1, record.parcels_left)):
+            self.closed.add(record.episode)
 
     def complete(self, attempts: int, backlog: int | None = None) -> bool:
         """True once all ``attempts`` results of the newest episode (its end event says how

@@ -151,8 +151,8 @@ class URSfO:
     def step(self, value: int) -> None:
         self.dqn.step = value
 
-    def act(self, obs: np.ndarray, explore: bool = True) -> tuple[int, int]:
-        return self.dqn.act(obs, explore)
+    def act(self, obs: np.ndarray, explore: bool = True, mask: np.ndarray | None = None) -> tuple[int, int]:
+        return self.dqn.act(obs, explore, mask)
 
     def epsilon(self) -> float:
         return self.dqn.epsilon()

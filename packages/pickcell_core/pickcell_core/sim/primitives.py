@@ -66,10 +66,17 @@ def pick_type_for(z_m: float, mode: str) -> str:
     return "side"
 
 
+def inside_workspace(points_m: np.ndarray) -> np.ndarray:
+    """Bool array over the leading axes of robot-frame points (..., 3): True where a point
+    is finite and inside the safety workspace (bounds included). The one bounds test of
+    the cell: ``in_workspace`` and the learners' pixel mask (learning/mask.py) both use it."""
+    p = np.asarray(points_m, float)
+    return np.all(np.isfinite(p) & (p >= C.WORKSPACE_MIN_M) & (p <= C.WORKSPACE_MAX_M), axis=-1)
+
+
 def in_workspace(point_m: np.ndarray) -> bool:
     """True if a pick point lies inside the safety workspace."""
-    p = np.asarray(point_m, float)
-    return bool(np.all(np.isfinite(p)) and np.all(p >= C.WORKSPACE_MIN_M) and np.all(p <= C.WORKSPACE_MAX_M))
+    return bool(np.all(inside_workspace(point_m)))
 
 
 class _AttemptError(Exception):

@@ -1,0 +1,199 @@
+"""Issue 19: learners that use expert *observations* (BCO, URSfO) against the DQL preset,
+at CPU scale, by the cell's own environment steps.
+
+Every run trains in-process (`train_rl`, the loop of `pickcell train --in-process`) for
+STEPS environment steps on training scenes 10000·seed + i, side mode, ``discard``, 64 px,
+width 0.25 (the scale of experiments/rl_curves.py: where these learners fit two cores).
+Every EVAL_EVERY steps it picks greedily through the fixed unseen scene (seed 1 000 000):
+the curve. Its checkpoints at steps 1000, 2000 and 3000 pick greedily through SCENES unseen
+scenes (seeds 1 000 000 ...): the table. The expert observations are the colour frames of
+the first N bags of 20 recorded expert episodes at 64 px (recorded when missing); the
+learners never read a pick result. Each (variant, seed) is its own process and folder
+(runs/obs_curves/<variant>/seed<k>/), resumable; the result names the CPU and the run's
+wall time. Writes experiments/results/obs_curves.{json,md}.
+
+    .venv/bin/python experiments/obs_curves.py --variants bco_cpu dql_cpu --seeds 0 1 2 --jobs 2
+    .venv/bin/python experiments/obs_curves.py --report
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from rl_curves import ensure_expert_obs, mean_se, run_jobs
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "experiments" / "results"
+RUNS = ROOT / "runs" / "obs_curves"
+STEPS, EVAL_EVERY, SCENES, MODE, FAILURE, OBS_SIZE_PX = 3000, 250, 10, "side", "discard", 64
+CHECKPOINTS = (1000, 2000, 3000)
+EXPERT_EPISODES_RECORDED = 20
+# variant -> (algorithm, preset, expert episodes used (0: none), options over the preset)
+VARIANTS: dict[str, tuple[str, str, int, dict]] = {
+    "dql_cpu": ("dql", "cpu", 0, {}),
+    "ursfo_cpu": ("ursfo", "cpu", 5, {"lambda2_schedule": "v1", "lambda2_horizon_steps": int(0.9 * STEPS)}),
+    "bco_cpu": ("bco", "cpu", 5, {}),  # the inverse model learns from the cell's successful picks
+    "bco_cpu_all": ("bco", "cpu", 5, {"inverse_from": "all"}),  # the paper's BCO: from every own transition
+    "bco_cpu_1ep": ("bco", "cpu", 1, {}),
+    "bco_cpu_20ep": ("bco", "cpu", 20, {}),
+    "bco_cpu_mask": ("bco", "cpu", 5, {"mask": "workspace"}),  # acting (exploring and greedy) inside the workspace mask
+    "dql_cpu_mask": ("dql", "cpu", 0, {"mask": "workspace"}),
+}
+
+
+def cpu_model() -> str:
+    """This machine's CPU model (every figure is named with it)."""
+    for line in Path("/proc/cpuinfo").read_text().splitlines():
+        if line.startswith("model name"):
+            return line.split(":", 1)[1].strip()
+    return "unknown"
+
+
+def run_dir(variant: str, seed: int) -> Path:
+    return RUNS / variant / f"seed{seed}"
+
+
+def options(variant: str, seed: int) -> dict:
+    """The learner's options: the preset, then the variant's own, the expert episodes, the seed."""
+    from pickcell_core.learning.presets import preset
+
+    _, name, episodes, own = VARIANTS[variant]
+    return preset(name) | own | {"seed": seed, "max_expert_episodes": episodes}
+
+
+def train_one(variant: str, seed: int, until: int = STEPS) -> None:
+    """Train (or resume) one run to step ``until``, evaluate the checkpoints it has on the
+    scenes, write result.json (a run stopped early resumes, with its replay, to STEPS later)."""
+    import torch
+
+    from pickcell_core.learning.device import seed_everything
+    from pickcell_core.learning.evaluate import EVAL_FIRST_SEED, evaluate
+    from pickcell_core.learning.policy import QMapPolicy
+    from pickcell_core.learning.train import make_rl_learner, train_rl
+
+    algorithm, _, episodes, _ = VARIANTS[variant]
+    opts = options(variant, seed)
+    obs_size, mask = opts.pop("obs_size"), opts.pop("mask", "none")
+    folder = run_dir(variant, seed)
+    result_path = folder / "result.json"
+    result = json.loads(result_path.read_text()) if result_path.exists() else {"curve": [], "checkpoints": {}, "train_wall_s": 0.0}
+    result |= {"variant": variant, "seed": seed, "algorithm": algorithm, "options": opts, "mask": mask, "steps": STEPS, "cpu": cpu_model()}
+    result |= {"expert_episodes": episodes, "torch_threads": torch.get_num_threads()}
+    expert = ROOT / "bags" / f"expert_{obs_size}px_{EXPERT_EPISODES_RECORDED}"
+    if episodes:
+        ensure_expert_obs(expert, obs_size, EXPERT_EPISODES_RECORDED)
+    seed_everything(seed)
+    learner = make_rl_learner(algorithm, opts, obs_size, torch.device("cpu"), expert if episodes else None)
+
+    def on_eval(step: int, ev: dict) -> None:
+        result["curve"] = [p for p in result["curve"] if p[0] < step] + [[step, ev["picked"], round(ev["return_per_scene"], 4)]]
+        result_path.write_text(json.dumps(result))
+
+    folder.mkdir(parents=True, exist_ok=True)
+    start_s = time.monotonic()
+    if learner.step < until:
+        scenes = {"first_seed": 10_000 * seed, "eval_every": EVAL_EVERY, "eval_scenes": 1, "on_eval": on_eval}
+        train_rl(learner, until, folder, 1000, MODE, obs_size, **scenes, progress=False, failure=FAILURE, mask=mask)
+        result["train_wall_s"] += time.monotonic() - start_s  # this process's share (a resumed run adds up)
+    for step in CHECKPOINTS:
+        path = folder / f"step_{step:08d}.safetensors"
+        if str(step) not in result["checkpoints"] and path.exists():
+            policy = QMapPolicy.from_checkpoint(path, torch.device("cpu"))
+            ev = evaluate(policy.act, SCENES, EVAL_FIRST_SEED, MODE, obs_size, failure=FAILURE, mask=mask)
+            result["checkpoints"][str(step)] = {k: ev[k] for k in ("picked_per_scene", "return_per_scene", "percent_picked", "per_scene")}
+            if algorithm == "bco":
+                result["checkpoints"][str(step)] |= label_quality(path, expert, episodes)
+            result_path.write_text(json.dumps(result))
+    result_path.write_text(json.dumps(result))
+
+
+def label_quality(path: Path, expert: Path, episodes: int) -> dict:
+    """How BCO's inverse model of a checkpoint labels the expert pairs it learnt from, against
+    the expert's own pick pixels (read here to judge the labels; the learner never sees them):
+    the median distance, px, and the share within 2 px (on the picked face at 64 px)."""
+    import numpy as np
+    import torch
+
+    from pickcell_core.data.demos import demonstrations, expert_observations, expert_pairs
+    from pickcell_core.learning import checkpoint
+    from pickcell_core.learning.bco import InverseModel
+
+    tensors, meta = checkpoint.load(path)
+    inverse = InverseModel(meta["inverse"]["width"], torch.device("cpu"))
+    inverse.net.load_state_dict({k[8:]: v for k, v in tensors.items() if k.startswith("inverse.")})
+    labels = inverse.label(*expert_pairs(expert_observations(expert, episodes)))
+    truth = demonstrations(expert, episodes).pixels
+    if len(truth) != len(labels):  # an episode whose last frame is missing: no pairing to judge
+        return {}
+    distance = np.linalg.norm(labels - truth, axis=1)
+    return {"label_median_px": float(np.median(distance)), "label_within_2px": float(np.mean(distance <= 2.0))}
+
+
+def first_reaching(curve: list, level: int) -> int | None:
+    """The first step whose greedy episode on the fixed scene picked at least ``level``."""
+    return next((step for step, picked, _ in curve if picked >= level), None)
+
+
+def report() -> None:
+    """Write results/obs_curves.{json,md}: per variant, parcels per scene on the unseen
+    scenes at each checkpoint (mean over scenes per seed, then mean ± s.e. over seeds)."""
+    committed = RESULTS / "obs_curves.json"
+    runs: dict[str, dict[str, dict]] = json.loads(committed.read_text()) if committed.exists() else {}
+    for path in sorted(RUNS.glob("*/seed*/result.json")):
+        r = json.loads(path.read_text())
+        runs.setdefault(r["variant"], {})[str(r["seed"])] = r
+    head = " | ".join(f"at {s} steps" for s in CHECKPOINTS)
+    rows = [f"| variant | expert episodes | seeds | {head} | first 30 / 40 on the fixed scene (steps, per seed) | train wall, min |"]
+    rows.append("|---|---|---|" + "---|" * len(CHECKPOINTS) + "---|---|")
+    cpus = sorted({r.get("cpu", "unknown") for v in runs.values() for r in v.values()})
+    for name, (_, _, episodes, _) in VARIANTS.items():
+        done = runs.get(name, {})
+        cells = []
+        for step in CHECKPOINTS:
+            values = [r["checkpoints"][str(step)]["picked_per_scene"] for r in done.values() if str(step) in r.get("checkpoints", {})]
+            per_seed = ", ".join(f"{v:.1f}" for v in values)
+            cells.append(f"{mean_se(values)} ({per_seed})" if len(values) > 1 else mean_se(values))
+        reach = ", ".join(" / ".join(str(first_reaching(r["curve"], n) or "—") for n in (30, 40)) for _, r in sorted(done.items()))
+        wall = [r["train_wall_s"] / 60 for r in done.values() if str(STEPS) in r.get("checkpoints", {})]
+        wall_text = f"{max(wall):.0f} (max of {len(wall)})" if wall else "—"
+        rows.append(f"| {name} | {episodes} | {len(done)} | {' | '.join(cells)} | {reach or '—'} | {wall_text} |")
+    note = (
+        f"Greedy evaluation on {SCENES} unseen scenes (seeds 1 000 000 ...), side, {FAILURE}, {OBS_SIZE_PX} px: parcels picked per "
+        "scene (of 42), mean over the scenes per seed, then mean ± standard error over seeds (each seed's in brackets). "
+        f"Expert observations: colour frames only. CPU: {', '.join(cpus)}; one torch thread per run, two runs side by side."
+    )
+    (RESULTS / "obs_curves.md").write_text("\n".join([note, "", *rows]) + "\n")
+    committed.write_text(json.dumps(runs, indent=1))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--variants", nargs="+", default=["dql_cpu", "bco_cpu", "bco_cpu_all", "ursfo_cpu"], choices=list(VARIANTS))
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--jobs", type=int, default=2, help="runs side by side (one core and one torch thread each)")
+    parser.add_argument("--until", type=int, default=STEPS, choices=CHECKPOINTS, help="train only to this step this time")
+    parser.add_argument("--report", action="store_true", help="only write the table from the runs so far")
+    parser.add_argument("--one", nargs=2, metavar=("VARIANT", "SEED"), help=argparse.SUPPRESS)  # a worker process
+    args = parser.parse_args()
+    if any(not 0 <= seed < 100 for seed in args.seeds):
+        parser.error(f"--seeds must lie in [0, 100) (training scenes 10000·seed + i stay below the evaluation scenes): {args.seeds}")
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    if args.one:
+        import torch
+
+        torch.set_num_threads(1)
+        train_one(args.one[0], int(args.one[1]), args.until)
+        return
+    jobs = [(v, s) for s in args.seeds for v in args.variants]
+    if not args.report and not run_jobs(Path(__file__), jobs, run_dir, args.jobs, ("--until", str(args.until))):
+        sys.exit(1)
+    report()
+
+
+if __name__ == "__main__":
+    main()
