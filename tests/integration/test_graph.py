@@ -190,10 +190,14 @@ def test_bad_goals_are_refused_with_a_reason_and_nothing_moves(graph):
         os.kill(g.find(0, "expert").popen.pid, signal.SIGCONT)
 
 
-def test_bad_image_on_the_actor_input_is_logged_and_dropped(graph):
+def test_bad_image_on_the_actor_input_is_logged_and_dropped(graph, twin_camera):
+    """Bad frames from the probe are refused as another node's; from a node named like the
+    camera, for what is wrong with them."""
     g, probe = graph
-    pub = probe.create_publisher(Image, f"{NS}/camera/color/image_raw", qos_profile_sensor_data)
     expert = g.find(0, "expert")
+    stray = probe.create_publisher(Image, f"{NS}/camera/color/image_raw", qos_profile_sensor_data)
+    spin_until(probe, lambda: stray.publish(Image()) or "refused /cell_0/camera/color/image_raw from /probe" in expert.log_path.read_text())
+    pub = twin_camera.create_publisher(Image, f"{NS}/camera/color/image_raw", qos_profile_sensor_data)
     bad = (
         Image(height=10, width=10, encoding="rgb8", step=30, data=bytes(300)),
         Image(height=160, width=160, encoding="mono8", step=160, data=bytes(25600)),
@@ -229,13 +233,13 @@ def test_killed_actor_leaves_the_cell_running_and_a_restarted_one_continues(grap
     assert results[-1].picked >= 41
 
 
-def test_future_stamps_bad_poses_and_unrequested_frames_are_refused_and_the_episode_goes_on(graph):
+def test_future_stamps_bad_poses_and_unrequested_frames_are_refused_and_the_episode_goes_on(graph, twin_camera):
     g, probe = graph
     expert, executor = g.find(0, "expert"), g.find(0, "executor")
     results = []
     probe.create_subscription(PickResult, f"{NS}/pick_result", results.append, 100)
     parts = ("color", "depth", "segmentation")
-    pubs = {part: probe.create_publisher(Image, f"{NS}/camera/{part}/image_raw", qos_profile_sensor_data) for part in parts}
+    pubs = {part: twin_camera.create_publisher(Image, f"{NS}/camera/{part}/image_raw", qos_profile_sensor_data) for part in parts}
     poses_pub = probe.create_publisher(ParcelPoses, f"{NS}/parcel_poses", 5)
     os.kill(expert.popen.pid, signal.SIGSTOP)  # the actor must not act meanwhile
     try:

@@ -20,7 +20,7 @@ from rclpy.node import Node
 
 from pickcell.conversions import OUTCOME_NAMES
 from pickcell.processes import Graph, GraphError, init_ros
-from pickcell.qos import LATCHED, RESULTS
+from pickcell.qos import LATCHED, RESULTS_LIVE
 from pickcell.recorder_node import RECORDED_TOPICS
 from pickcell_core.data.bags import closed_tries
 from pickcell_core.episode import summary
@@ -60,7 +60,7 @@ class Driver(Node):
         self.ended_s: dict[tuple[int, int], float] = {}  # (cell, episode id) -> when its end was seen
         self.attempts: dict[tuple[int, int], int] = {}  # (cell, episode id) -> attempts, from its end event
         for c in range(cells):
-            self.create_subscription(PickResult, f"/cell_{c}/pick_result", lambda m, c=c: self.on_result(c, m), RESULTS)
+            self.create_subscription(PickResult, f"/cell_{c}/pick_result", lambda m, c=c: self.on_result(c, m), RESULTS_LIVE)
             self.create_subscription(EpisodeEvent, f"/cell_{c}/episode", lambda m, c=c: self.on_event(c, m), LATCHED)
 
     def on_result(self, cell: int, msg: PickResult) -> None:
@@ -224,14 +224,17 @@ def run(
         rclpy.try_shutdown()
 
 
-def training_cell_args(obs_size: int, failure: str, style_reward: bool, compressed: bool = False) -> dict[str, list[str]]:
+def training_cell_args(
+    obs_size: int, failure: str, style_reward: bool, compressed: bool = False, mask: str = "none"
+) -> dict[str, list[str]]:
     """The node arguments of cells that a trainer learns from: the camera's image size (and
-    PNG frames besides, ``compressed``), the executor's failure rule, the style term from the
-    discriminator (ursfo)."""
+    PNG frames besides, ``compressed``), the executor's failure rule, the pixels the policy
+    may pick (``mask``), the style term from the discriminator (ursfo)."""
     # A training cell sends its arm's state at each waypoint only: no one views it, and 30 Hz of
     # joint_states and tf makes an episode's physics ≈ 30 % slower (4.5 -> 5.9 s, measured).
     camera = ["-p", f"obs_size:={obs_size}", *(["-p", "compressed:=true"] if compressed else [])]
-    args = {"camera": camera, "executor": ["-p", f"failure:={failure}", "-p", "state_rate_hz:=0.0"], "policy": []}
+    executor = ["-p", f"failure:={failure}", "-p", "state_rate_hz:=0.0"]
+    args = {"camera": camera, "executor": executor, "policy": ["-p", f"mask:={mask}"]}
     if style_reward:
         args["reward"] = ["-p", "use_discriminator:=true"]
     return args
@@ -261,7 +264,7 @@ def train(graph: Graph, trainer_args: list[str], out_dir: Path, discriminator: b
     written its first weights (out_dir/actor.safetensors) the discriminator (ursfo) and
     the cells with policy nodes acting on them; wait until the trainer exits; stop all.
     With no cells (bc, or cells elsewhere only), the trainer (and discriminator) alone.
-    The trainer's exit code (its progress bar and errors go to our stderr)."""
+    The trainer's exit code (its progress bar and errors go to our stderr and its log)."""
     actor = Path(out_dir) / "actor.json"  # written after the weights
     actor.unlink(missing_ok=True)
     try:

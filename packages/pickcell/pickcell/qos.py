@@ -2,6 +2,8 @@
 
 from rclpy.qos import DurabilityPolicy, QoSProfile
 
+from pickcell_core.sim import constants as C
+
 # Episode start/end events: late joiners (a recorder, a restarted actor) get the last ones.
 LATCHED = QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 # The last message only, latched: camera_info (published at start-up and with every frame,
@@ -9,15 +11,28 @@ LATCHED = QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 # frame; a sensor-data subscriber, best effort and volatile, is compatible and gets it with
 # each frame), tf_static and robot_description (as tf2 and robot_state_publisher offer them).
 LATCHED_LAST = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-# Pick results: reliable, deep enough for a whole episode.
-RESULTS = QoSProfile(depth=100)
+# Pick results as the executor sends them: reliable, and latched for an episode's worth, so that
+# a reader whose match the executor has not yet seen when the first results go out (discovery
+# runs per participant: a recorder the driver already sees) gets them on matching.
+RESULTS = QoSProfile(depth=100, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# Pick results where they are watched live (a driver, a probe): no history of earlier episodes.
+RESULTS_LIVE = QoSProfile(depth=100)
+# Pick results where a learner takes them (the trainer): twenty episodes deep, so that a flood of
+# another publisher's results on the topic does not push the executor's out of the queue.
+RESULTS_TAKEN = QoSProfile(depth=20 * C.ATTEMPTS_PER_EPISODE)
 # Requests of a service (and of an action's goal/result services): a burst of 100 waits
 # for its answers instead of the default queue of 10 dropping the rest unanswered.
 REQUESTS = QoSProfile(depth=100)
 # The simulated clock (/cell_i/clock): reliable, so that no tick is lost; rclpy's and
 # rclcpp's best-effort clock subscriptions are compatible.
 CLOCK = QoSProfile(depth=10)
-# Weights sent as data (policy/weights_data): reliable and latched. A receiver queues up to
-# pickcell.weights.MAX_CHUNKS chunks; the sender keeps the chunks of its newest content only
-# (its depth is their number), for a late joiner.
+# Weights sent as data (policy/weights_data): reliable and latched. A sender keeps the chunks
+# of its newest content only (its depth is their number), for a late joiner; a receiver
+# queues as many chunks as its weights budget holds (weights_data_reader), so that a flood
+# cannot pile up more in its DDS queue than the budget.
 WEIGHTS_DATA = QoSProfile(depth=256, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def weights_data_reader(depth: int) -> QoSProfile:
+    """WEIGHTS_DATA for a receiver that queues ``depth`` chunks (those its weights budget holds)."""
+    return QoSProfile(depth=depth, durability=DurabilityPolicy.TRANSIENT_LOCAL)

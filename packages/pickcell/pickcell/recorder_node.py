@@ -9,33 +9,35 @@ reliability. A bag closed before its episode's end (the next episode started, or
 recorder was stopped: a node of the cell died) is marked incomplete (``_incomplete``
 name, ``custom_data``). A latched topic's last message (tf_static, robot_description,
 camera_info) opens every bag, as a subscriber joining then would get it. Stops cleanly on
-SIGINT/SIGTERM. A recorder started during an episode (after its predecessor died) records
-from the next episode on: episode events sent before its start (by their DDS source time,
-wall clock whatever the stamps' clock) are the topic's history. Under use_sim_time a bag's
+SIGINT/SIGTERM, after writing what had reached it (for at most DRAIN_S). A recorder
+started during an episode (after its predecessor died) records from the next episode on:
+episode events sent before its start (by their DDS source time, wall clock whatever the
+stamps' clock) are the topic's history. Pick results are latched for an episode's worth
+(``qos.RESULTS``), so that results sent before the executor matched this recorder's reader
+still reach it; what a history holds from before the open bag's episode started (or before
+the recorder started) is not recorded. Under use_sim_time a bag's
 message times are the cell's simulated clock (as `ros2 bag record --use-sim-time`).
-``repair_bags`` rebuilds what a killed recorder left (`pickcell bag repair`, and a
-supervisor before it starts the recorder again).
+What a killed recorder left is rebuilt by pickcell_core.data.bags.repair_bags (`pickcell bag
+repair`, and a supervisor before it starts the recorder again).
 """
 
 from __future__ import annotations
 
-import struct
 import time
 from pathlib import Path
 
 from ament_index_python.packages import get_package_share_directory
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.time import Time
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
-from rosbags.serde import SerdeError
 
 from pickcell import runtime
 from pickcell.params import Param, ParameterError, declare_all
-from pickcell.qos import LATCHED, RESULTS
-from pickcell_core.data.bags import BagWriter, pickcell_typestore, repair, unused_path
+from pickcell.qos import LATCHED, RESULTS_LIVE
+from pickcell_core.data.bags import BagWriter, pickcell_typestore, unused_path
 from pickcell_interfaces.msg import EpisodeEvent, PickResult
 
+EPISODE_TYPES = ("pickcell_interfaces/msg/EpisodeEvent", "pickcell_interfaces/msg/PickResult")  # of one episode, never repeated
 RECORDED_TOPICS = ("camera/color/image_raw", "camera/color/camera_info", "pick_result", "episode")  # the default
 # --record-all: also what a viewer (Foxglove, RViz) needs to show the arm moving and the image placed
 VIEWER_TOPICS = ("joint_states", "tf", "tf_static", "robot_description", "clock")
@@ -49,6 +51,7 @@ SUBSCRIPTION_DEPTH = 1000  # a burst of an attempt's messages (physics outruns r
 # joint_states and tf: an episode's worth (the executor's STATE_DEPTH), so that a recorder
 # starved of CPU loses none of a burst (at 1000 one was lost under load)
 STATE_TOPIC_DEPTH = 10_000
+DRAIN_S = 1.0  # on SIGINT/SIGTERM, what already reached the recorder is written first, for at most this long
 
 
 class RecorderNode(Node):
@@ -67,13 +70,14 @@ class RecorderNode(Node):
         self.bag: BagWriter | None = None
         self.close_timer = None
         self.subscribed: dict[str, tuple[str, list[Qos]]] = {}  # topic -> type, its publishers' QoS
-        self.pending: list[tuple[str, int, bytes]] = []
+        self.pending: list[tuple[str, int, bytes, int]] = []  # (topic, receipt stamp, bytes, DDS source time)
         self.bag_episode = 0  # the episode id of the open bag
+        self.bag_started_ns = 0  # the DDS source time of its STARTED event (wall clock)
         self.ended = False  # the episode of the open bag ended
         self.latched: dict[str, bytes] = {}  # the last message of each latched topic: every bag starts with it
         self.started_ns = time.time_ns()  # events sent before (DDS source time): history, not recorded
         self.create_subscription(EpisodeEvent, "episode", self.on_episode, LATCHED)
-        self.create_subscription(PickResult, "pick_result", self.on_pick_result, RESULTS)
+        self.create_subscription(PickResult, "pick_result", self.on_pick_result, RESULTS_LIVE)
         runtime.steady_timer(self, 0.2, self.subscribe_new_topics)
 
     def subscribe_new_topics(self) -> None:
@@ -95,20 +99,23 @@ class RecorderNode(Node):
                 reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
                 durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
             )
-            self.create_subscription(getattr(module, name), topic, lambda raw, t=topic: self.on_message(t, raw), qos, raw=True)
+            callback = lambda raw, info, t=topic: self.on_message(t, raw, info)  # noqa: E731
+            self.create_subscription(getattr(module, name), topic, callback, qos, raw=True)
             self.subscribed[topic] = (msgtype, [bag_qos(i.qos_profile) for i in publishers])
-            if latched and msgtype != "pickcell_interfaces/msg/EpisodeEvent":  # (events: each bag has its own)
+            if latched and msgtype not in EPISODE_TYPES:  # (events and results: each bag has its own)
                 self.latched.setdefault(topic, b"")
             self.get_logger().info(f"recording {topic} [{msgtype}]")
 
-    def on_message(self, topic: str, raw: bytes) -> None:
+    def on_message(self, topic: str, raw: bytes, info: dict) -> None:
         now_ns = self.get_clock().now().nanoseconds
         if topic in self.latched:
             self.latched[topic] = raw
+        elif info["source_timestamp"] < (self.bag_started_ns if self.bag is not None else self.started_ns):
+            return  # a latched topic's history from before this episode (or this recorder) began
         if self.bag is not None:
             self.write(topic, now_ns, raw)
         else:  # between episodes: keep the last moments, the next episode may claim them
-            self.pending = [m for m in self.pending if m[1] > now_ns - PENDING_NS] + [(topic, now_ns, raw)]
+            self.pending = [m for m in self.pending if m[1] > now_ns - PENDING_NS] + [(topic, now_ns, raw, info["source_timestamp"])]
 
     def write(self, topic: str, stamp_ns: int, raw: bytes) -> None:
         """One message into the open bag, with its topic's type and publishers' QoS."""
@@ -127,14 +134,15 @@ class RecorderNode(Node):
             if path != wanted:  # an executor started again counts from 1; or a second recorder on this folder
                 self.get_logger().warning(f"{wanted} exists: recording episode {msg.episode} into {path.name}")
             self.bag, self.bag_episode, self.ended = BagWriter(path, self.typestore), msg.episode, False
-            started_ns = Time.from_msg(msg.header.stamp).nanoseconds
-            fresh = {topic for topic, stamp_ns, _ in self.pending if stamp_ns >= started_ns}  # written below
+            self.bag_started_ns = info["source_timestamp"]
+            started_ns = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec  # (rclpy's Time raises for a negative one)
+            claimed = [(topic, stamp_ns, raw) for topic, stamp_ns, raw, sent_ns in self.pending if sent_ns >= self.bag_started_ns]
+            fresh = {topic for topic, _, _ in claimed}  # written below
             for topic, raw in self.latched.items():  # what a late subscriber gets: tf_static, robot_description, ...
                 if raw and topic not in fresh:
                     self.write(topic, started_ns, raw)
-            for topic, stamp_ns, raw in self.pending:  # arrived before this event did
-                if stamp_ns >= started_ns:
-                    self.write(topic, stamp_ns, raw)
+            for topic, stamp_ns, raw in claimed:  # sent after this event, arrived before it did
+                self.write(topic, max(stamp_ns, started_ns), raw)
             self.pending = []
             self.get_logger().info(f"episode {msg.episode} (seed {msg.seed}, {msg.mode}) -> {path}")
         elif msg.event == EpisodeEvent.ENDED:
@@ -172,23 +180,6 @@ class RecorderNode(Node):
         super().destroy_node()
 
 
-def repair_bags(folder: Path) -> list[Path]:
-    """Rebuild metadata.yaml of the bags under ``folder`` whose recorder was killed (as
-    `ros2 bag reindex`), from the whole messages of their MCAP files; a bag without its
-    episode's end is marked incomplete. The repaired bags; ValueError if one cannot be."""
-    store = pickcell_typestore([Path(get_package_share_directory("pickcell_interfaces")) / "msg"])
-    event_type = "pickcell_interfaces/msg/EpisodeEvent"
-
-    def ended(topic: str, cdr: bytes) -> bool:
-        try:
-            return topic.endswith("/episode") and store.deserialize_cdr(cdr, event_type).event == EpisodeEvent.ENDED
-        except (SerdeError, ValueError, IndexError, struct.error):  # a cut or foreign message shows no end
-            return False
-
-    broken = sorted({p.parent for p in Path(folder).rglob("*.mcap") if not (p.parent / "metadata.yaml").is_file()})
-    return [repair(bag, store, ended) for bag in broken]
-
-
 def bag_qos(profile: QoSProfile) -> Qos:
     """A publisher's QoS profile as rosbag2 stores it (offered_qos_profiles)."""
 
@@ -210,4 +201,4 @@ def bag_qos(profile: QoSProfile) -> Qos:
 
 def main() -> None:
     """ros2 run pickcell recorder"""
-    runtime.run(RecorderNode)
+    runtime.run(RecorderNode, drain_s=DRAIN_S)
