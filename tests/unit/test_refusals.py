@@ -67,19 +67,30 @@ def test_a_failure_that_claims_a_reward_is_refused():
 
 
 def test_results_its_episode_cannot_have_are_refused():
-    cell = CellTransitions()
+    cell = CellTransitions(removed_per_attempt=1)  # the failure rule discard: every attempt takes a parcel away
     cell.start(1)
     cell.add_result(_result(0, 41))
     cell.add_result(_result(1, 40))
     assert cell.refusal(_result(1, 40), SIZE_PX).field == "step"  # again
     assert cell.refusal(_result(0, 41), SIZE_PX).field == "step"  # back in time
-    assert cell.refusal(_result(2, 0), SIZE_PX).field == "parcels_left"  # 40 parcels gone in one attempt: the forged end
     assert cell.refusal(_result(2, 41), SIZE_PX).field == "parcels_left"  # parcels came back
-    assert cell.refusal(_result(5, 37), SIZE_PX) is None  # three results lost between: at most 4 parcels gone
+    assert cell.refusal(_result(2, 40), SIZE_PX).field == "parcels_left"  # an attempt that took none away
+    assert cell.refusal(_result(5, 37), SIZE_PX).field == "parcels_left"  # four attempts (three results lost), three parcels
+    assert cell.refusal(_result(5, 36), SIZE_PX) is None  # three results lost between
+    assert cell.refusal(_result(2, 38), SIZE_PX) is None  # two parcels at once: the conveyor took one that fell onto it
+    assert cell.refusal(_result(2, 0), SIZE_PX) is None  # the wall came down (a forged end is refused by its sender: the trainer)
     assert cell.end_refusal(0).field == "attempts"  # an end that cuts the episode
     assert cell.end_refusal(1).field == "attempts"  # fewer attempts than its results show
     assert cell.end_refusal(65535).field == "attempts"
     assert cell.end_refusal(2) is None
+
+
+def test_under_keep_a_miss_leaves_the_parcels():
+    cell = CellTransitions()  # the failure rule keep
+    cell.start(1)
+    cell.add_result(_result(0, 42, "no_contact", reward=0.0))
+    assert cell.refusal(_result(1, 42, "no_contact", reward=0.0), SIZE_PX) is None
+    assert cell.refusal(_result(1, 43), SIZE_PX).field == "parcels_left"  # more than the full wall
 
 
 def test_nothing_of_an_episode_is_taken_after_its_last_result():

@@ -21,7 +21,9 @@ Frames and camera_info are taken only from the cell's camera node, episode event
 its executor (``camera_node``, ``executor_node``: by publisher GID, see ``pickcell.senders``;
 a second graph or a stray process on the domain publishes on the same topics), and an end
 event only for the episode that runs, with attempts an episode can have; anything else is
-refused and logged at most every 5 s, with the count.
+refused and logged at most every 5 s, with the count. An end event counts only from the
+process whose start event began the episode (a twin with the executor's name in another
+process is refused).
 """
 
 from __future__ import annotations
@@ -41,7 +43,7 @@ from pickcell.cell_clock import CHECKING_CLOCK_TICKS
 from pickcell.conversions import camera_intrinsics, check_stamp, parcel_poses, received_image
 from pickcell.params import Param, declare_all
 from pickcell.qos import LATCHED, LATCHED_LAST
-from pickcell.senders import Publishers, only_from, sender_subscription
+from pickcell.senders import Publishers, only_from, participant, sender_subscription
 from pickcell_core.sim import constants as C
 from pickcell_core.sim.camera import Intrinsics
 from pickcell_interfaces.action import ExecutePick
@@ -78,11 +80,12 @@ class ActorNode(Node):
         self.between: set[tuple[int, int]] = set()  # stamps of frames that came while no episode ran
         self.tried: set[tuple[int, int]] = set()  # stamps of frames a goal was sent for
         self.episode: EpisodeEvent | None = None
+        self.episode_from = b""  # the participant (GID prefix) of its STARTED event: only it ends the episode
         self.senders, self.refused_inputs = Publishers(self), 0  # the nodes of publisher GIDs; messages refused
         camera, executor = (self.node_name(self.params[k]) for k in ("camera_node", "executor_node"))
         # Subscribed first, so that an episode's end is read before a frame that came with it
         # (callbacks ready together run in the order their subscriptions were made).
-        self.take(EpisodeEvent, "episode", executor, lambda msg, _: self.on_episode(msg), LATCHED)
+        self.take(EpisodeEvent, "episode", executor, self.on_episode, LATCHED)
         self.take(CameraInfo, "camera/color/camera_info", camera, lambda raw, _: self.on_camera_info(raw), LATCHED_LAST, raw=True)
         self.camera_node = camera  # (full name) the only sender of the images taken
         self.parts: set[str] = set()
@@ -202,18 +205,25 @@ class ActorNode(Node):
             return
         self.add_part(msg.header.stamp, "poses", poses)
 
-    def on_episode(self, msg: EpisodeEvent) -> None:
-        """An episode started, or the running one ended (with the attempts an episode can have)."""
+    def on_episode(self, msg: EpisodeEvent, gid: bytes) -> None:
+        """An episode started, or the running one ended (with the attempts an episode can
+        have, sent by the process that started it: not a twin of the executor's name)."""
+        topic = self.resolve_topic_name("episode")
         if msg.event == EpisodeEvent.ENDED:
             running = self.episode is not None and self.episode.event == EpisodeEvent.STARTED
             if not running or (msg.episode, msg.seed) != (self.episode.episode, self.episode.seed):
                 return  # not the episode that runs: nothing to end
             if not 1 <= msg.attempts <= C.ATTEMPTS_PER_EPISODE:
-                self.refuse_input(self.resolve_topic_name("episode"), f"an end with {msg.attempts} attempts", "its executor")
+                self.refuse_input(topic, f"an end with {msg.attempts} attempts", "its executor")
+                return
+            if participant(gid) != self.episode_from:
+                self.refuse_input(topic, "an end from another process than the one that started the episode", "a twin of its executor")
                 return
         elif msg.event != EpisodeEvent.STARTED:
-            self.refuse_input(self.resolve_topic_name("episode"), f"event {msg.event} is neither STARTED nor ENDED", "its executor")
+            self.refuse_input(topic, f"event {msg.event} is neither STARTED nor ENDED", "its executor")
             return
+        else:
+            self.episode_from = participant(gid)
         self.episode, self.last_progress_s = msg, time.monotonic()
         self.act()
 

@@ -27,6 +27,7 @@ from rclpy.serialization import deserialize_message
 from rclpy.subscription import Subscription
 
 GID_BYTES = 16  # RMW_GID_STORAGE_SIZE (rmw/types.h, Jazzy)
+GUID_PREFIX_BYTES = 12  # of a DDS GUID: the participant's; the last 4 bytes name the endpoint
 RCL_RET_OK = 0
 RESOLVE_WAIT_S, RESOLVE_POLL_S = 2.0, 0.01  # a publisher the graph does not name yet is waited for this long
 UNKNOWN_FOR_S = 10.0  # one still unnamed then is taken as unknown this long before it is looked up again
@@ -138,6 +139,13 @@ class SenderExecutor(SingleThreadedExecutor):
             await await_or_execute(sub.callback, msg, gid)
 
         return _execute
+
+
+def participant(gid: bytes) -> bytes:
+    """The DDS participant (a process's context) of a publisher GID: the first 12 bytes, the
+    GUID prefix (Fast DDS and Cyclone DDS make a GID of the endpoint's GUID: prefix and
+    entity id). Two nodes of one name in two processes have different ones."""
+    return gid[:GUID_PREFIX_BYTES]
 
 
 def only_from(

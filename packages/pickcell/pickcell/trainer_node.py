@@ -31,7 +31,9 @@ What the cells send is not trusted (anything on the domain can publish on their 
 serve their services): frames and camera_info are taken only from the cell's own camera
 node, results and episode events only from its executor (publisher GIDs, ``pickcell.senders``);
 every result is checked against its episode (``CellTransitions.refusal``) and every end
-event's attempts against its results; an episode begins on its executor's STARTED event of
+event's attempts against its results, and both count only from the process (DDS
+participant) whose STARTED event began the episode, so that a twin with the executor's name
+in a second graph or a stray process cannot feed the episode; an episode begins on its executor's STARTED event of
 the seed asked for, not on the reset's answer, and a refused reset is logged, not the end of
 the run. A cell of another command counts only once a reset of it started an episode; one
 that refuses or stays silent is dropped, and the run gives up (exit code 1, naming what it
@@ -76,7 +78,7 @@ from pickcell.conversions import (
 )
 from pickcell.params import Param, ParameterError, declare_all
 from pickcell.qos import LATCHED, LATCHED_LAST, RESULTS_TAKEN
-from pickcell.senders import Publishers, SenderExecutor, only_from, sender_subscription
+from pickcell.senders import Publishers, SenderExecutor, only_from, participant, sender_subscription
 from pickcell.weights import TRANSPORTS, WEIGHTS_KEY, key_param, weights_messages
 from pickcell_core.learning import checkpoint
 from pickcell_core.learning.bco import INVERSE_FROM
@@ -86,7 +88,7 @@ from pickcell_core.learning.mask import MASKS
 from pickcell_core.learning.presets import CRITICS, EXPLORATIONS, LOSSES
 from pickcell_core.learning.schedules import LAMBDA2_SCHEDULES
 from pickcell_core.learning.train import RLRun, make_rl_learner
-from pickcell_core.learning.transitions import FRAMES_KEPT, CellTransitions, PickRecord, Transition
+from pickcell_core.learning.transitions import FRAMES_KEPT, CellTransitions, PickRecord, Transition, record_refusal
 from pickcell_core.refusals import Refusal, Refusals
 from pickcell_core.sim import constants as C
 from pickcell_core.task import FAILURE_RULES
@@ -195,6 +197,7 @@ class CellStream:
         self.counted = False  # an episode of it began: it answers like a cell (a candidate until then)
         self.gone = False  # dropped: it did not answer like a cell
         self.started: dict[bytes, int] = {}  # executor GID -> newest episode number it announced
+        self.executor: bytes | None = None  # the participant (GID prefix) whose STARTED began the episode: its results count
         self.floor: dict[bytes, int] = {}  # the same when the last reset went out: a STARTED must be newer
         self.subscriptions: dict[str, Subscription] = {}  # by topic (in its namespace); destroyed when it is dropped
         self.sent_epsilon = self.sent_lambdas = None  # the schedules its nodes were sent last (lambdas: lambda1, lambda2)
@@ -276,6 +279,7 @@ class TrainerNode(Node):
         """Learn from the cell in namespace ``ns`` too: its streams, services and parameter
         clients; it gets the newest weights at once."""
         c, cell = len(self.cells), CellStream(ns)
+        cell.transitions.removed_per_attempt = int(self.p["failure"] == "discard")  # (a miss takes a parcel away too)
         compressed = self.p["image_transport"] == "compressed"
         frames = "camera/color/image_raw" + (COMPRESSED_SUFFIX if compressed else "")
         streams = (
@@ -499,9 +503,11 @@ class TrainerNode(Node):
             if not cell.counted and c >= self.p["cells"]:
                 self.drop_cell(c, f"it refused a reset: {answer.message[:200]!r}")
 
-    def begin(self, c: int, episode: int) -> None:
-        """Cell ``c``'s executor started the episode asked for, numbered ``episode``."""
+    def begin(self, c: int, episode: int, gid: bytes) -> None:
+        """Cell ``c``'s executor started the episode asked for, numbered ``episode``, on its
+        publisher ``gid``: the episode's results and end count only from that process."""
         cell = self.cells[c]
+        cell.executor = participant(gid)
         cell.ended, cell.resetting, cell.progress_s, cell.counted = False, False, time.monotonic(), True
         cell.keys[(episode, cell.seed)] = cell.key
         cell.seeds[cell.key] = cell.seed
@@ -525,6 +531,7 @@ class TrainerNode(Node):
             lost = f"its episode is lost, {cell.transitions.drop(cell.key)} results not learned from dropped"
             cell.seeds.pop(cell.key, None)
         cell.keys = {k: key for k, key in cell.keys.items() if key != cell.key}
+        cell.executor = None  # (a restarted executor is another process: its STARTED names it)
         quiet = f"nothing for {self.p['stall_timeout_s']:.0f} s"
         if not cell.reset_client.service_is_ready():
             cell.resetting = False
@@ -549,17 +556,26 @@ class TrainerNode(Node):
         cell, topic = self.cells[c], f"{self.cells[c].ns}/episode"
         if msg.event == EpisodeEvent.STARTED:
             if cell.resetting and msg.seed == cell.seed and msg.episode > cell.floor.get(gid, 0):
-                self.begin(c, msg.episode)
+                self.begin(c, msg.episode, gid)
             cell.started[gid] = max(cell.started.get(gid, 0), msg.episode)
             return
         key = self.episode_key(cell, msg.episode, msg.seed)
         if msg.event != EpisodeEvent.ENDED or key is None or key != cell.transitions.episode or cell.ended:
             return
-        refusal = cell.transitions.end_refusal(msg.attempts)
+        refusal = cell.transitions.end_refusal(msg.attempts) or self.participant_refusal(cell, gid)
         if refusal is not None:
             self.refuse(topic, f"{cell.ns}/executor", refusal)
             return
         cell.ended, cell.ended_s, cell.attempts = True, time.monotonic(), msg.attempts
+
+    @staticmethod
+    def participant_refusal(cell: CellStream, gid: bytes) -> Refusal | None:
+        """Why a message of the cell's episode from publisher ``gid`` is not its executor's:
+        it comes from another process than the one whose STARTED began the episode (a second
+        graph's executor, or a peer, with the same node name), None if it does not."""
+        if cell.executor is None or participant(gid) == cell.executor:
+            return None
+        return Refusal("publisher", f"another process than the one that started episode {cell.key} (same name: a twin)")
 
     # --- transitions
     def on_camera_info(self, c: int, msg: CameraInfo, gid: bytes) -> None:
@@ -599,7 +615,8 @@ class TrainerNode(Node):
         stamp = (msg.frame_stamp.sec, msg.frame_stamp.nanosec)
         outcome = OUTCOME_NAMES.get(msg.outcome, f"code {msg.outcome}")
         record = PickRecord(key, msg.step, stamp, (msg.row, msg.col), msg.task_reward, outcome, msg.parcels_left, msg.accuracy_error_m, msg)
-        refusal = cell.transitions.refusal(record, self.p["obs_size"])
+        refusal = record_refusal(record, self.p["obs_size"]) or self.participant_refusal(cell, gid)
+        refusal = refusal or cell.transitions.refusal(record, self.p["obs_size"])
         if refusal is not None:
             self.refuse(topic, sender, refusal)
             return

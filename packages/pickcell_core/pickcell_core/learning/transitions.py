@@ -95,6 +95,7 @@ class CellTransitions:
     (``complete``): they stay queued, in order, and the replay sees one episode after the other."""
 
     frames_kept: int = FRAMES_KEPT
+    removed_per_attempt: int = 0  # parcels every attempt takes away at least (1 under the failure rule discard)
     frames: dict[Stamp, np.ndarray] = field(default_factory=dict)
     pending: list[PickRecord] = field(default_factory=list)
     episode: int | None = None  # the newest episode started
@@ -138,7 +139,9 @@ class CellTransitions:
         """Why ``record`` cannot be the next result of its episode (None if it can: then
         ``add_result`` it): a bad field (``record_refusal``), an episode that already ended, a
         step that does not come after the newest one, or a parcel count the steps between
-        cannot give (an attempt takes at most one parcel away; the wall starts full)."""
+        cannot give: parcels never come back (the wall starts full) and each attempt takes
+        ``removed_per_attempt`` away at least. There is no bound the other way: one attempt
+        can take several (the conveyor carries off whatever falls onto it)."""
         bad = record_refusal(record, size_px)
         if bad is not None:
             return bad
@@ -147,7 +150,7 @@ class CellTransitions:
         step, left = self.last.get(record.episode, (-1, C.N_PARCELS))
         if record.step <= step:
             return Refusal("step", f"step {record.step} does not come after step {step} of its episode")
-        if not left - (record.step - step) <= record.parcels_left <= left:
+        if not record.parcels_left <= left - self.removed_per_attempt * (record.step - step):
             after = f"{left} at step {step}" if step >= 0 else f"the full wall's {left}"
             return Refusal("parcels_left", f"parcels_left {record.parcels_left} at step {record.step} after {after}")
         return None
