@@ -348,7 +348,8 @@ class TrainerNode(Node):
         """Cell ``c`` did not answer like a cell: forget it (its seed goes to the next cell that
         starts an episode), try it again after RETRY_DROPPED_S."""
         cell = self.cells[c]
-        if cell.resetting:
+        if cell.playing():  # its episode is not learned: the seed goes to another cell
+            cell.transitions.drop(cell.key)
             self.redo.append(cell.seed)
         cell.gone, cell.resetting = True, False
         self.dropped_ns[cell.ns] = time.monotonic()
@@ -580,12 +581,19 @@ class TrainerNode(Node):
     # --- transitions
     def on_camera_info(self, c: int, msg: CameraInfo, gid: bytes) -> None:
         """A cell whose camera sends another image size than the learner's obs_size is named
-        (its frames are dropped: a network takes one input size)."""
-        if (msg.height, msg.width) != (self.p["obs_size"],) * 2 and c not in self.wrong_cameras:
-            self.wrong_cameras.add(c)
-            self.get_logger().error(
-                f"{self.cells[c].ns}'s camera sends {msg.height}x{msg.width} px images, this run learns on {self.p['obs_size']} px"
-            )
+        once, with the option that fixes it (a network takes one input size): a cell of
+        another command is dropped (tried again later), this command's own keeps running with
+        its frames refused."""
+        size = self.p["obs_size"]
+        if (msg.height, msg.width) == (size, size) or c in self.wrong_cameras:
+            return
+        self.wrong_cameras.add(c)
+        why = f"its camera sends {msg.height}x{msg.width} px images, this run learns on {size} px"
+        if c >= self.p["cells"]:
+            self.get_logger().error(f"{self.cells[c].ns}: {why}: start its cells with `pickcell cells --obs-size {size}`")
+            self.drop_cell(c, why)
+        else:
+            self.get_logger().error(f"{self.cells[c].ns}: {why}")
 
     def on_frame(self, c: int, msg: Image | CompressedImage, gid: bytes) -> None:
         """A colour frame of the cell's camera, kept by its stamp (checked against this node's clock)."""
