@@ -201,6 +201,7 @@ class CellStream:
         self.floor: dict[bytes, int] = {}  # the same when the last reset went out: a STARTED must be newer
         self.subscriptions: dict[str, Subscription] = {}  # by topic (in its namespace); destroyed when it is dropped
         self.sent_epsilon = self.sent_lambdas = None  # the schedules its nodes were sent last (lambdas: lambda1, lambda2)
+        self.failure_asked = False  # (a cell of another command) its executor was asked for its failure rule
 
     def playing(self) -> bool:
         """Its reset was asked for, or its episode runs: its processes are busy."""
@@ -295,6 +296,7 @@ class TrainerNode(Node):
         cell.reward_client = self.create_client(ComputeReward, f"{ns}/compute_reward")
         cell.policy_params = AsyncParameterClient(self, f"{ns}/policy")
         cell.reward_params = AsyncParameterClient(self, f"{ns}/reward")
+        cell.executor_params = AsyncParameterClient(self, f"{ns}/executor")
         cell.weights_pub = self.create_publisher(String, f"{ns}/policy/weights", LATCHED)
         cell.weights_data_pub = None  # made when weights go out as data: its depth is their chunks
         self.cells.append(cell)
@@ -415,6 +417,28 @@ class TrainerNode(Node):
                 cell.reward_params.set_parameters([Parameter("lambda1", value=lam[0]), Parameter("lambda2", value=float(lam[1]))])
                 cell.sent_lambdas = lam
 
+    def check_failure_rules(self) -> None:
+        """Ask the executor of each cell of another command for its failure rule, once its
+        parameter services answer; one that differs from this run's is refused once, with the
+        option that fixes it, and the cell dropped (transitions of two rules do not mix; an
+        episode it began meanwhile goes to another cell)."""
+        for c, cell in enumerate(self.cells):
+            if c < self.p["cells"] or cell.gone or cell.failure_asked or not cell.executor_params.services_are_ready():
+                continue
+            cell.failure_asked = True
+            future = cell.executor_params.get_parameters(["failure"])
+            future.add_done_callback(lambda f, c=c: self.on_failure_rule(c, f))
+
+    def on_failure_rule(self, c: int, future) -> None:
+        cell, rule = self.cells[c], self.p["failure"]
+        values = future.result().values if future.result() is not None else []
+        theirs = values[0].string_value if values else ""
+        if cell.gone or theirs in ("", rule):  # ('': not a parameter of it; the checks of its results hold)
+            return
+        why = f"its executor's failure rule is {theirs}, this run's is {rule}"
+        self.get_logger().error(f"{cell.ns}: {why}: start its cells with `pickcell cells --failure {rule}`")
+        self.drop_cell(c, why)
+
     # --- episodes
     def drive(self) -> None:
         """Start an episode on every idle cell while steps remain and at most an episode's
@@ -426,6 +450,7 @@ class TrainerNode(Node):
         if self.learner.step >= self.p["steps"]:
             self.finish()
         self.send_schedules()
+        self.check_failure_rules()
         if sum(len(cell.transitions.pending) for cell in self.cells) > C.ATTEMPTS_PER_EPISODE:
             return  # the cells together run at most an episode ahead of the learner
         if self.waited_too_long():
