@@ -24,6 +24,7 @@ from pickcell.qos import LATCHED, RESULTS_LIVE
 from pickcell.recorder_node import RECORDED_TOPICS
 from pickcell_core.data.bags import closed_tries
 from pickcell_core.episode import summary
+from pickcell_core.sim import constants as C
 from pickcell_interfaces.msg import EpisodeEvent, PickResult
 from pickcell_interfaces.srv import ResetScene
 
@@ -123,7 +124,7 @@ def episode_summary(ep: CellEpisode, cell: int, obs_size: int) -> dict:
         for r in sorted(ep.results, key=lambda r: r.step)
     ]
     info = {"cell": cell, "seed": ep.seed, "mode": ep.mode, "obs_size": obs_size, "render_path": "fast"}
-    parcels_left = ep.results[-1].parcels_left if ep.results else 42
+    parcels_left = ep.results[-1].parcels_left if ep.results else C.N_PARCELS
     return summary(info, records, parcels_left, ep.wall_s, sum(r.sim_steps for r in ep.results))
 
 
