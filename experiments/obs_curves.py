@@ -18,14 +18,13 @@ wall time. Writes experiments/results/obs_curves.{json,md}.
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from rl_curves import ensure_expert_obs, mean_se, run_jobs
+from rl_curves import ensure_expert_obs, jobs_parser, mean_se, parse_jobs, run_jobs
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "experiments" / "results"
@@ -172,21 +171,11 @@ def report() -> None:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--variants", nargs="+", default=["dql_cpu", "bco_cpu", "bco_cpu_all", "ursfo_cpu"], choices=list(VARIANTS))
-    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    parser.add_argument("--jobs", type=int, default=2, help="runs side by side (one core and one torch thread each)")
+    default = ["dql_cpu", "bco_cpu", "bco_cpu_all", "ursfo_cpu"]
+    parser = jobs_parser(__doc__.splitlines()[0], list(VARIANTS), default, "only write the table from the runs so far")
     parser.add_argument("--until", type=int, default=STEPS, choices=CHECKPOINTS, help="train only to this step this time")
-    parser.add_argument("--report", action="store_true", help="only write the table from the runs so far")
-    parser.add_argument("--one", nargs=2, metavar=("VARIANT", "SEED"), help=argparse.SUPPRESS)  # a worker process
-    args = parser.parse_args()
-    if any(not 0 <= seed < 100 for seed in args.seeds):
-        parser.error(f"--seeds must lie in [0, 100) (training scenes 10000·seed + i stay below the evaluation scenes): {args.seeds}")
-    RESULTS.mkdir(parents=True, exist_ok=True)
+    args = parse_jobs(parser, RESULTS)
     if args.one:
-        import torch
-
-        torch.set_num_threads(1)
         train_one(args.one[0], int(args.one[1]), args.until)
         return
     jobs = [(v, s) for s in args.seeds for v in args.variants]

@@ -243,23 +243,35 @@ def run_jobs(
         return not any(pool.map(launch, jobs))
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument(
-        "--variants", nargs="+", default=["dql_paper", "ursfo_v1_paper", "ursfo_v2_paper", "dql_cpu", "ursfo_cpu"], choices=list(VARIANTS)
-    )
+def jobs_parser(description: str, variants: list[str], default: list[str], report_help: str) -> argparse.ArgumentParser:
+    """The options every experiment script of runs by (variant, seed) takes."""
+    parser = argparse.ArgumentParser(description=description)
+    parser.add_argument("--variants", nargs="+", default=default, choices=variants)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--jobs", type=int, default=2, help="runs side by side (one core and one torch thread each)")
-    parser.add_argument("--report", action="store_true", help="only write the table and plot from the runs so far")
+    parser.add_argument("--report", action="store_true", help=report_help)
     parser.add_argument("--one", nargs=2, metavar=("VARIANT", "SEED"), help=argparse.SUPPRESS)  # a worker process
+    return parser
+
+
+def parse_jobs(parser: argparse.ArgumentParser, results: Path) -> argparse.Namespace:
+    """The options, the seeds checked, ``results`` made; a worker (``--one``) gets one torch thread."""
     args = parser.parse_args()
     if any(not 0 <= seed < 100 for seed in args.seeds):
         parser.error(f"--seeds must lie in [0, 100) (training scenes 10000·seed + i stay below the evaluation scenes): {args.seeds}")
-    RESULTS.mkdir(parents=True, exist_ok=True)
+    results.mkdir(parents=True, exist_ok=True)
     if args.one:
         import torch
 
         torch.set_num_threads(1)
+    return args
+
+
+def main() -> None:
+    default = ["dql_paper", "ursfo_v1_paper", "ursfo_v2_paper", "dql_cpu", "ursfo_cpu"]
+    parser = jobs_parser(__doc__.splitlines()[0], list(VARIANTS), default, "only write the table and plot from the runs so far")
+    args = parse_jobs(parser, RESULTS)
+    if args.one:
         train_one(args.one[0], int(args.one[1]))
         return
     if not args.report and not run_jobs(Path(__file__), [(v, s) for s in args.seeds for v in args.variants], run_dir, args.jobs):
