@@ -598,10 +598,13 @@ class TrainerNode(Node):
     def participant_refusal(cell: CellStream, gid: bytes) -> Refusal | None:
         """Why a message of the cell's episode from publisher ``gid`` is not its executor's:
         it comes from another process than the one whose STARTED began the episode (a second
-        graph's executor, or a peer, with the same node name), None if it does not."""
-        if cell.executor is None or participant(gid) == cell.executor:
-            return None
-        return Refusal("publisher", f"another process than the one that started episode {cell.key} (same name: a twin)")
+        graph's executor, or a peer, with the same node name), or before any did (the cell's
+        first episode, or one started over); None if it does not."""
+        if cell.executor is None:
+            return Refusal("publisher", "no STARTED event of this cell's executor yet names the process whose messages count")
+        if participant(gid) != cell.executor:
+            return Refusal("publisher", f"another process than the one that started episode {cell.key} (same name: a twin)")
+        return None
 
     # --- transitions
     def on_camera_info(self, c: int, msg: CameraInfo, gid: bytes) -> None:
