@@ -132,6 +132,16 @@ def _story(logs: Path) -> str:
     return "\n".join(lines)
 
 
+def _finish(proc: subprocess.Popen, timeout_s: float, hostile: Hostile) -> str:
+    """The run's stderr once it exits (killed after ``timeout_s``); the peers stopped either way."""
+    try:
+        return proc.communicate(timeout=timeout_s)[1]
+    finally:
+        hostile.stop()
+        if proc.poll() is None:
+            proc.kill()
+
+
 def _train(tmp_path: Path, domain: int, *args: str) -> subprocess.Popen:
     cmd = [str(BIN / "pickcell"), "train", "dql", "--obs-size", str(SIZE_PX), "--width", "0.25", "--batch", "4", "--seed-steps", "42"]
     cmd += ["--out", str(tmp_path / "run"), "--log-dir", str(tmp_path / "logs"), "--domain-id", str(domain), *args]
@@ -142,12 +152,7 @@ def test_training_finishes_beside_hostile_peers_learning_each_episode_once_and_n
     domain = free_domain_id() + 28
     proc = _train(tmp_path, domain, "--steps", str(STEPS), "--checkpoint-every", "42", "--restarts", "0")
     hostile = Hostile(domain)
-    try:
-        _, err = proc.communicate(timeout=600)
-    finally:
-        hostile.stop()
-        if proc.poll() is None:
-            proc.kill()
+    err = _finish(proc, 600, hostile)
     assert proc.returncode == 0, err[-3000:]
     assert hostile.sent.get("volleys", 0) >= 20, hostile.sent  # the peers were at it the whole run
     out = tmp_path / "run"
@@ -186,12 +191,7 @@ def test_cells_that_do_not_answer_like_cells_are_dropped_and_the_wait_for_cells_
     policy = rclpy.create_node("policy", namespace="/fake/cell_3", context=hostile.context)  # so that the trainer resets it
     policy.create_subscription(Image, "camera/color/image_raw", lambda _: None, qos_profile_sensor_data)
     proc = _train(tmp_path, domain, "--cells", "0", "--remote-cells", "1", "--cells-wait", "25", "--steps", "10")
-    try:
-        _, err = proc.communicate(timeout=240)
-    finally:
-        hostile.stop()
-        if proc.poll() is None:
-            proc.kill()
+    err = _finish(proc, 240, hostile)
     log = (tmp_path / "logs" / "trainer.log").read_text()
     assert proc.returncode == 1, err[-3000:]
     assert "Traceback" not in err + log

@@ -652,7 +652,7 @@ class TrainerNode(Node):
         outcome = OUTCOME_NAMES.get(msg.outcome, f"code {msg.outcome}")
         record = PickRecord(key, msg.step, stamp, (msg.row, msg.col), msg.task_reward, outcome, msg.parcels_left, msg.accuracy_error_m, msg)
         refusal = record_refusal(record, self.p["obs_size"]) or self.participant_refusal(cell, gid)
-        refusal = refusal or cell.transitions.refusal(record, self.p["obs_size"])
+        refusal = refusal or cell.transitions.sequence_refusal(record)
         if refusal is not None:
             self.refuse(topic, sender, refusal)
             return

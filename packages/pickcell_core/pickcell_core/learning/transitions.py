@@ -142,9 +142,11 @@ class CellTransitions:
         cannot give: parcels never come back (the wall starts full) and each attempt takes
         ``removed_per_attempt`` away at least. There is no bound the other way: one attempt
         can take several (the conveyor carries off whatever falls onto it)."""
-        bad = record_refusal(record, size_px)
-        if bad is not None:
-            return bad
+        return record_refusal(record, size_px) or self.sequence_refusal(record)
+
+    def sequence_refusal(self, record: PickRecord) -> Refusal | None:
+        """The part of ``refusal`` that judges ``record`` against its episode so far (its own
+        fields checked already)."""
         if record.episode in self.closed:
             return Refusal("episode", f"episode {record.episode} already ended")
         step, left = self.last.get(record.episode, (-1, C.N_PARCELS))
