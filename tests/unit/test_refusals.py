@@ -9,7 +9,7 @@ import pytest
 from pickcell_core.learning.transitions import CellTransitions, PickRecord, record_refusal
 from pickcell_core.refusals import Refusals
 from pickcell_core.sim import constants as C
-from pickcell_core.task import task_reward
+from pickcell_core.task import accuracy_error_problem, task_reward
 
 SIZE_PX = 64
 
@@ -60,6 +60,21 @@ def test_a_genuine_episode_passes_every_check():
 def test_a_bad_field_is_refused_and_named(changes, field):
     refusal = record_refusal(_result(**({"step": 0, "parcels_left": 41} | changes)), SIZE_PX)
     assert refusal is not None and refusal.field == field, refusal
+
+
+@pytest.mark.parametrize("error_m", [-0.01, 0.51, 100.0, math.nan])
+def test_a_success_with_an_accuracy_error_no_grip_has_is_refused(error_m):
+    """Even with f = 1 - 2 * error sent consistently (a forged error of 100 m would be f = -199)."""
+    record = _result(0, 41, accuracy_error_m=error_m, reward=task_reward(True, error_m))
+    assert record_refusal(record, SIZE_PX).field == "accuracy_error_m"
+
+
+@pytest.mark.parametrize("error_m", [0.0, 0.2577, 0.45])
+def test_a_success_gripped_far_from_the_face_centre_passes(error_m):
+    """0.2577 m: a real grip near a tilted parcel's rim (a run's reward server refused it
+    when the bound was a parcel's edge, 0.25 m)."""
+    assert record_refusal(_result(0, 41, accuracy_error_m=error_m, reward=task_reward(True, error_m)), SIZE_PX) is None
+    assert accuracy_error_problem(True, error_m) == ""
 
 
 def test_a_failure_that_claims_a_reward_is_refused():

@@ -5,13 +5,11 @@ successful pick, else 0; with ``use_discriminator`` the style term
 max(0, 1 - (D(s, s') - 1)^2 / 4) from the discriminator service (URSfO), else 0; and
 r_tot. ``lambda2`` follows the trainer's schedule: the trainer sets it at run time. A
 request whose images are not two rgb8 images of one size, whose outcome is not a pick's, or
-whose successful pick has an accuracy error outside [0, a parcel's edge] is refused
+whose successful pick has an accuracy error outside [0, 0.5 m] (where f reaches 0) is refused
 (``success`` false, the reason in ``message`` and the log).
 """
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
@@ -23,8 +21,7 @@ from pickcell.conversions import OUTCOME_NAMES, image_array
 from pickcell.params import Param, declare_all
 from pickcell.qos import REQUESTS
 from pickcell_core.learning.style import shaped_reward, style_reward
-from pickcell_core.sim import constants as C
-from pickcell_core.task import task_reward
+from pickcell_core.task import accuracy_error_problem, task_reward
 from pickcell_interfaces.msg import PickResult
 from pickcell_interfaces.srv import ComputeReward, ScoreTransitions
 
@@ -93,10 +90,7 @@ def refusal(request: ComputeReward.Request) -> str:
     outcome = request.result.outcome
     if outcome not in OUTCOME_NAMES or outcome == PickResult.REJECTED:
         return f"outcome {outcome} is not the outcome of a pick"
-    error_m = request.result.accuracy_error_m
-    if outcome == PickResult.SUCCESS and not (math.isfinite(error_m) and 0.0 <= error_m <= C.PARCEL_EDGE_M):
-        return f"accuracy error {error_m} m of a successful pick is not in [0, {C.PARCEL_EDGE_M}]"
-    return ""
+    return accuracy_error_problem(outcome == PickResult.SUCCESS, request.result.accuracy_error_m)
 
 
 def main() -> None:

@@ -25,6 +25,22 @@ FAILURE_RULES = ("discard", "keep")
 DEFAULT_FAILURE = "discard"
 
 
+# The largest accuracy error a successful pick can have: where f reaches 0. The cup touches
+# the parcel somewhere on its 0.13 m x 0.06 m cylinder (at most 0.14 m from the tip) and
+# every point of a parcel's surface lies within e * sqrt(3/2) = 0.31 m of a face centre:
+# a real grip's error stays under 0.45 m. (A parcel's edge, 0.25 m, is not a bound: a
+# tilted parcel gripped near its rim gives more.)
+MAX_ACCURACY_ERROR_M = 1.0 / C.ACCURACY_WEIGHT
+
+
+def accuracy_error_problem(success: bool, accuracy_error_m: float) -> str:
+    """Why a pick result's accuracy error cannot be a real one ('' if it can): a success's
+    lies in [0, MAX_ACCURACY_ERROR_M] (so f in [0, 1]); another outcome's is not read."""
+    if success and not (math.isfinite(accuracy_error_m) and 0.0 <= accuracy_error_m <= MAX_ACCURACY_ERROR_M):
+        return f"accuracy error {accuracy_error_m} m of a successful pick is not in [0, {MAX_ACCURACY_ERROR_M}]"
+    return ""
+
+
 def task_reward(success: bool, accuracy_error_m: float) -> float:
     """f(s, a) = 1 - w * accuracy_error on success, else 0 (w = 2)."""
     if not success or not math.isfinite(accuracy_error_m):

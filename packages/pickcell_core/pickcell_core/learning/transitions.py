@@ -24,7 +24,7 @@ import numpy as np
 from pickcell_core.refusals import Refusal
 from pickcell_core.sim import constants as C
 from pickcell_core.sim.primitives import Outcome
-from pickcell_core.task import episode_end, task_reward
+from pickcell_core.task import accuracy_error_problem, episode_end, task_reward
 
 FRAMES_KEPT = 200  # colour frames buffered per cell while the learner updates
 
@@ -62,6 +62,8 @@ def record_refusal(record: PickRecord, size_px: int) -> Refusal | None:
         return Refusal("parcels_left", f"parcels_left {record.parcels_left} is not in [0, {C.N_PARCELS}]")
     if not 0 <= record.frame[1] < 10**9 or record.frame[0] < 0:
         return Refusal("frame_stamp", f"frame stamp {record.frame} is not a time")
+    if problem := accuracy_error_problem(record.outcome == Outcome.SUCCESS, record.accuracy_error_m):
+        return Refusal("accuracy_error_m", problem)
     f = task_reward(record.outcome == Outcome.SUCCESS, record.accuracy_error_m)
     if not math.isfinite(record.reward) or abs(record.reward - f) > REWARD_TOLERANCE:
         return Refusal("task_reward", f"task_reward {record.reward} is not f = {f:.6f} of a {record.outcome} ({record.accuracy_error_m} m)")
