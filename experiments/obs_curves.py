@@ -23,13 +23,15 @@ import sys
 import time
 from pathlib import Path
 
+from pickcell_core.learning.presets import preset
+
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from rl_curves import ensure_expert_obs, jobs_parser, mean_se, parse_jobs, run_jobs
+from rl_curves import OBS_SIZE_PX, ensure_expert_obs, jobs_parser, mean_se, parse_jobs, run_jobs
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "experiments" / "results"
 RUNS = ROOT / "runs" / "obs_curves"
-STEPS, EVAL_EVERY, SCENES, MODE, FAILURE, OBS_SIZE_PX = 3000, 250, 10, "side", "discard", 64
+STEPS, EVAL_EVERY, SCENES, MODE, FAILURE = 3000, 250, 10, "side", "discard"
 CHECKPOINTS = (1000, 2000, 3000)
 EXPERT_EPISODES_RECORDED = 20
 # variant -> (algorithm, preset, expert episodes used (0: none), options over the preset)
@@ -59,8 +61,6 @@ def run_dir(variant: str, seed: int) -> Path:
 
 def options(variant: str, seed: int) -> dict:
     """The learner's options: the preset, then the variant's own, the expert episodes, the seed."""
-    from pickcell_core.learning.presets import preset
-
     _, name, episodes, own = VARIANTS[variant]
     return preset(name) | own | {"seed": seed, "max_expert_episodes": episodes}
 

@@ -37,10 +37,14 @@ from pathlib import Path
 
 import numpy as np
 
+from pickcell_core.learning.presets import preset
+
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "experiments" / "results"
 RUNS = ROOT / "runs" / "rl_curves"
-STEPS, OBS_SIZE_PX, WIDTH, REPLAY, EVAL_EVERY, SCENES, MODE = 6000, 64, 0.25, 20_000, 126, 10, "side"
+CPU = preset("cpu")  # the scale: its observation size, width and replay
+STEPS, EVAL_EVERY, SCENES, MODE = 6000, 126, 10, "side"
+OBS_SIZE_PX, WIDTH, REPLAY = CPU["obs_size"], CPU["width"], CPU["replay_size"]
 SCALE = {"obs_size": OBS_SIZE_PX, "width": WIDTH, "replay_size": REPLAY, "lambda2_horizon_steps": int(0.9 * STEPS)}
 PAPER = {"gamma": 0.99, "lr": 1e-4, "update_every": 2, "critic": "clipped_double_q", "exploration": "boltzmann"}
 # variant -> (algorithm, failure rule, preset or None, options over the preset / the paper's learner)
@@ -63,8 +67,6 @@ def run_dir(variant: str, seed: int) -> Path:
 
 def options(variant: str, seed: int) -> dict:
     """The learner's options of a variant (preset, then the variant's own), the CPU scale."""
-    from pickcell_core.learning.presets import preset
-
     _, _, name, own = VARIANTS[variant]
     base = SCALE | (preset(name) if name else {})
     return base | own | {"seed": seed}

@@ -24,17 +24,18 @@ from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
 from pickcell import runtime
-from pickcell.conversions import COMPRESSED_SUFFIX, MAX_SIZE_PX, MIN_SIZE_PX, camera_info_msg, compressed_msg, image_msg, pose_msg
+from pickcell.conversions import COMPRESSED_SUFFIX, camera_info_msg, compressed_msg, image_msg, pose_msg
 from pickcell.params import FRAME_PREFIX, Param, declare_all
 from pickcell.qos import LATCHED_LAST
 from pickcell_core.sim.camera import RENDER_PATHS, Camera
+from pickcell_core.sim.constants import DEFAULT_OBS_SIZE_PX, MAX_OBS_SIZE_PX, MIN_OBS_SIZE_PX
 from pickcell_core.sim.frames import BASE_FRAME, CAMERA_FRAME
 from pickcell_core.sim.world import World
 from pickcell_interfaces.msg import ParcelPoses
 from pickcell_interfaces.srv import RenderScene
 
 PARAMS = (
-    Param("obs_size", 160, "Side of the square observation, pixels", MIN_SIZE_PX, MAX_SIZE_PX),
+    Param("obs_size", DEFAULT_OBS_SIZE_PX, "Side of the square observation, pixels", MIN_OBS_SIZE_PX, MAX_OBS_SIZE_PX),
     Param("render_path", "fast", "fast: render the crop only; full: render 720x1280, crop, resize", choices=RENDER_PATHS),
     Param("frame_id", CAMERA_FRAME, "Frame of the images (REP 103 optical frame), after frame_prefix"),
     Param("compressed", False, "Also send the colour image as PNG on camera/color/image_raw/compressed (for a trainer on another host)"),

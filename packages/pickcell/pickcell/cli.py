@@ -9,7 +9,7 @@ from typing import Annotated
 import typer
 
 from pickcell.choices import Actor, Failure, Mode, Policy, RenderPath
-from pickcell.cli_support import Discovery, DomainId, Restarts, WeightsKey
+from pickcell.cli_support import OBS_SIZES, Discovery, DomainId, Restarts, WeightsKey
 from pickcell.learning_cli import evaluate, train_app
 from pickcell_core.sim.constants import DEFAULT_OBS_SIZE_PX
 
@@ -32,7 +32,7 @@ def episode(
     policy: Annotated[Policy, typer.Option(help="Who chooses the picks.")] = Policy.expert,
     seed: Annotated[int, typer.Option(min=0, help="Episode seed: fixes the wall (colours, offsets) and so the episode.")] = 0,
     mode: Annotated[Mode, typer.Option(help="side: side picks only; side_top: top picks below z = 0.5 m.")] = Mode.side,
-    obs_size: Annotated[int, typer.Option("--obs-size", min=16, max=1024, help="Observation side in pixels.")] = 160,
+    obs_size: Annotated[int, typer.Option("--obs-size", **OBS_SIZES, help="Observation side in pixels.")] = DEFAULT_OBS_SIZE_PX,
     render_path: Annotated[RenderPath, typer.Option(help="Camera render path.")] = RenderPath.fast,
     failure: Annotated[Failure, typer.Option(help=FAILURE_HELP)] = Failure.discard,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object instead of a summary line.")] = False,
@@ -129,7 +129,7 @@ def record_expert(
     seed: Annotated[int, typer.Option(min=0, help="Seed of the first episode.")] = 0,
     mode: Annotated[Mode, typer.Option(help="Pick mode.")] = Mode.side,
     failure: Annotated[Failure, typer.Option(help=FAILURE_HELP)] = Failure.discard,
-    obs_size: Annotated[int, typer.Option(min=16, max=1024, help="Observation side, px (a multiple of 8 to train on).")] = 160,
+    obs_size: Annotated[int, typer.Option(**OBS_SIZES, help="Observation side, px (a multiple of 8).")] = DEFAULT_OBS_SIZE_PX,
     record_all: Annotated[
         bool,
         typer.Option("--record-all", help="Also record joint_states, tf, tf_static, robot_description, clock (for Foxglove, RViz)."),
@@ -170,7 +170,7 @@ def serve_cells(
     host: Annotated[
         str | None, typer.Option(help="Their name: namespaces /<host>/cell_i, frames <host>/cell_i/... (default: this machine's name).")
     ] = None,
-    obs_size: Annotated[int, typer.Option(min=16, max=1024, help="Observation side, px: the trainer's.")] = 160,
+    obs_size: Annotated[int, typer.Option(**OBS_SIZES, help="Observation side, px: the trainer's.")] = DEFAULT_OBS_SIZE_PX,
     failure: Annotated[Failure, typer.Option(help=FAILURE_HELP)] = Failure.discard,
     style_reward: Annotated[bool, typer.Option(help="ursfo: the reward nodes ask the trainer's discriminator for the style term.")] = False,
     compressed: Annotated[

@@ -10,6 +10,10 @@ from typing import Annotated
 
 import typer
 
+from pickcell_core.sim.constants import MAX_OBS_SIZE_PX, MIN_OBS_SIZE_PX
+
+OBS_SIZES = {"min": MIN_OBS_SIZE_PX, "max": MAX_OBS_SIZE_PX}  # typer.Option(**OBS_SIZES): the sides a camera renders
+
 DomainId = Annotated[
     int | None,
     typer.Option(

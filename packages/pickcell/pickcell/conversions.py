@@ -23,7 +23,6 @@ from pickcell_interfaces.msg import ParcelPoses, PickResult
 ENCODINGS = {"rgb8": (np.uint8, 3), "32FC1": (np.float32, 1), "32SC1": (np.int32, 1)}
 FUTURE_STAMP_TOLERANCE_S = 1.0  # a frame stamped later than the receiver's clock by more is refused
 UNIT_QUATERNION_TOLERANCE = 1e-3
-MIN_SIZE_PX, MAX_SIZE_PX = 16, 1024  # observation sides the nodes accept (the camera's obs_size range)
 # image_transport's compressed plugin: the topic's suffix and the format of a lossless rgb8 frame
 COMPRESSED_SUFFIX = "/compressed"
 PNG_FORMAT = "rgb8; png compressed bgr8"
@@ -170,8 +169,8 @@ def camera_intrinsics(msg: CameraInfo) -> Intrinsics:
     ValueError unless it is a square image of 16-1024 px with finite, positive focal
     lengths and a principal point inside the image."""
     size = int(msg.width)
-    if msg.height != msg.width or not MIN_SIZE_PX <= size <= MAX_SIZE_PX:
-        raise ValueError(f"camera_info is {msg.height}x{msg.width}: expected a square image of {MIN_SIZE_PX}-{MAX_SIZE_PX} px")
+    if msg.height != msg.width or not C.MIN_OBS_SIZE_PX <= size <= C.MAX_OBS_SIZE_PX:
+        raise ValueError(f"camera_info is {msg.height}x{msg.width}: expected a square image of {C.MIN_OBS_SIZE_PX}-{C.MAX_OBS_SIZE_PX} px")
     fx, cx, fy, cy = (float(msg.k[i]) for i in (0, 2, 4, 5))
     if not all(math.isfinite(v) for v in (fx, fy, cx, cy)) or fx <= 0 or fy <= 0 or not (0 <= cx <= size and 0 <= cy <= size):
         raise ValueError(f"camera_info has K = {list(msg.k)}: no pinhole camera of {size} px")

@@ -19,7 +19,8 @@ from typing import Annotated
 import typer
 
 from pickcell.choices import Critic, Exploration, Failure, ImageTransport, InverseFrom, Loss, Mask, Mode, Preset, WeightsTransport
-from pickcell.cli_support import Discovery, DomainId, Restarts, WeightsKey
+from pickcell.cli_support import OBS_SIZES, Discovery, DomainId, Restarts, WeightsKey
+from pickcell_core.sim.constants import DEFAULT_OBS_SIZE_PX
 
 train_app = typer.Typer(no_args_is_help=True, help="Train a pick policy: bc, dql, ursfo or bco.")
 # the options only one kind of learner takes: any other refuses them
@@ -133,7 +134,7 @@ def train_bc(
         params = {"algorithm": "bc", "demos": demos.resolve(), "steps": steps, "out_dir": out.resolve(), "batch_size": batch, "lr": lr}
         params |= {"width": width, "augment": augment, "max_demos": max_demos or 0, "seed": seed}
         params |= {"checkpoint_every": checkpoint_every, "keep_checkpoints": keep_checkpoints, "device": device}
-        _through_graph("bc", params, out, 0, 160, log_dir, domain_id)
+        _through_graph("bc", params, out, 0, DEFAULT_OBS_SIZE_PX, log_dir, domain_id)
         return
     from pickcell_core.data.demos import demonstrations, episode_seeds
     from pickcell_core.learning.bc import BC, BCConfig
@@ -174,7 +175,7 @@ def _rl_command(algorithm: str):
         mode: Annotated[Mode, typer.Option(help="Pick mode.")] = Mode.side,
         failure: FailureOpt = Failure.discard,
         mask: MaskOpt = Mask.none,
-        obs_size: Annotated[int | None, typer.Option(min=16, max=512, help="Observation side, px (a multiple of 8) [preset].")] = None,
+        obs_size: Annotated[int | None, typer.Option(**OBS_SIZES, help="Observation side, px (a multiple of 8) [preset].")] = None,
         width: Annotated[float | None, typer.Option(min=0.15, max=4.0, help="Q-map network width multiplier [preset].")] = None,
         batch: Annotated[int | None, typer.Option(min=1, help="Transitions per update [16; bco: 8].")] = None,
         lr: Annotated[float | None, typer.Option(min=0.0, help="Adam learning rate of the Q-network [preset].")] = None,
@@ -274,7 +275,7 @@ def _rl_command(algorithm: str):
         if expert_episodes is not None and expert_obs is None:
             _fail(ValueError("--expert-episodes goes with --expert-obs"))
         config = BCOConfig if algorithm == "bco" else DQLConfig
-        defaults = {"obs_size": 160} | {f.name: f.default for f in fields(config)}
+        defaults = {"obs_size": DEFAULT_OBS_SIZE_PX} | {f.name: f.default for f in fields(config)}
         chosen = (
             defaults
             | preset_options(preset.value)
@@ -363,7 +364,7 @@ def evaluate(
         policy = QMapPolicy.from_checkpoint(checkpoint, resolve_device(device))
         first = EVAL_FIRST_SEED if first_seed is None else first_seed
         check_unseen(range(first, first + scenes), policy.meta.get("seeds_used", []))
-        obs_size = int(policy.meta.get("obs_size", 160))
+        obs_size = int(policy.meta.get("obs_size", DEFAULT_OBS_SIZE_PX))
         rule = validate_failure(failure.value if failure is not None else policy.meta.get("failure", DEFAULT_FAILURE))
         kind = checkpoint_mask(mask.value if mask is not None else "", policy.meta)
         with tqdm(total=scenes, unit="scene", desc="eval") as bar:

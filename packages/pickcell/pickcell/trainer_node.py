@@ -68,8 +68,6 @@ from pickcell import runtime
 from pickcell.cell_nodes import IMAGE_TRANSPORTS
 from pickcell.conversions import (
     COMPRESSED_SUFFIX,
-    MAX_SIZE_PX,
-    MIN_SIZE_PX,
     OUTCOME_NAMES,
     check_stamp,
     compressed_array,
@@ -108,7 +106,7 @@ PARAMS = (
     Param("cells", 1, "Cells of this graph to learn from: /cell_0 ... /cell_<cells-1>", 0, 16),
     Param("remote_cells", 0, "Cells of other commands or hosts (pickcell cells) to wait for; later ones join too", 0, 256),
     Param("mode", "side", "Pick mode of the training episodes", choices=C.MODES),
-    Param("obs_size", 160, "Side of the observations, px (the camera's)", MIN_SIZE_PX, MAX_SIZE_PX),
+    Param("obs_size", C.DEFAULT_OBS_SIZE_PX, "Side of the observations, px (the camera's)", C.MIN_OBS_SIZE_PX, C.MAX_OBS_SIZE_PX),
     Param("first_seed", 0, "Seed of the first training episode", 0, EVAL_FIRST_SEED - 1),
     Param("seed", 0, "Seeds sampling, exploration and the initial weights", 0, 2**31 - 1),
     Param("width", 1.0, "Q-map network width multiplier (1.0 = the paper's ResNet43-8s; >= 0.15: narrower crashes oneDNN)", 0.15, 4.0),

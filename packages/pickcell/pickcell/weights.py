@@ -30,9 +30,9 @@ from pathlib import Path
 from builtin_interfaces.msg import Time
 from std_msgs.msg import Header
 
-from pickcell.conversions import MAX_SIZE_PX, MIN_SIZE_PX
 from pickcell.params import Param, ParameterError
 from pickcell_core.learning import checkpoint, policy
+from pickcell_core.sim.constants import MAX_OBS_SIZE_PX, MIN_OBS_SIZE_PX
 from pickcell_interfaces.msg import Weights
 
 TRANSPORTS = ("path", "data")  # how the trainer sends weights to the policy nodes: a file's path (one host) or the bytes
@@ -144,8 +144,10 @@ def check_meta(meta_json: str, step: int) -> dict:
         policy.check_meta(meta)
     except checkpoint.CheckpointReadError as err:
         raise RefusedError("metadata", str(err)) from err
-    if "obs_size" in meta and not MIN_SIZE_PX <= meta["obs_size"] <= MAX_SIZE_PX:
-        raise RefusedError("metadata", f"metadata: obs_size {meta['obs_size']} is outside the cameras' {MIN_SIZE_PX}..{MAX_SIZE_PX} px")
+    if "obs_size" in meta and not MIN_OBS_SIZE_PX <= meta["obs_size"] <= MAX_OBS_SIZE_PX:
+        raise RefusedError(
+            "metadata", f"metadata: obs_size {meta['obs_size']} is outside the cameras' {MIN_OBS_SIZE_PX}..{MAX_OBS_SIZE_PX} px"
+        )
     if meta["step"] != step:
         raise RefusedError("metadata", f"metadata: step {meta['step']}, the message's is {step}")
     return meta

@@ -28,12 +28,11 @@ import functools
 
 import numpy as np
 
+from pickcell_core.sim import constants as C
 from pickcell_core.sim.camera import Deprojector, observation_intrinsics
 from pickcell_core.sim.primitives import inside_workspace
 
 MASKS = ("none", "workspace")  # what a learner may pick: every pixel, or the workspace's
-MIN_OBS_SIZE_PX = 16  # the camera's range of observation sizes (camera.Camera)
-MAX_OBS_SIZE_PX = 1024
 
 
 def workspace_mask(depth_m: np.ndarray, deprojector: Deprojector) -> np.ndarray:
@@ -55,8 +54,8 @@ def workspace_mask(depth_m: np.ndarray, deprojector: Deprojector) -> np.ndarray:
 @functools.lru_cache(maxsize=8)
 def deprojector_for(obs_size_px: int) -> Deprojector:
     """The (shared, cached) deprojector of the cell's observation of ``obs_size_px`` pixels square."""
-    if not isinstance(obs_size_px, int) or isinstance(obs_size_px, bool) or not MIN_OBS_SIZE_PX <= obs_size_px <= MAX_OBS_SIZE_PX:
-        raise ValueError(f"obs_size_px must be an integer in [{MIN_OBS_SIZE_PX}, {MAX_OBS_SIZE_PX}], got {obs_size_px!r}")
+    if not isinstance(obs_size_px, int) or isinstance(obs_size_px, bool) or not C.MIN_OBS_SIZE_PX <= obs_size_px <= C.MAX_OBS_SIZE_PX:
+        raise ValueError(f"obs_size_px must be an integer in [{C.MIN_OBS_SIZE_PX}, {C.MAX_OBS_SIZE_PX}], got {obs_size_px!r}")
     return Deprojector(observation_intrinsics(obs_size_px))
 
 

@@ -164,8 +164,8 @@ class Camera:
     """Renders the world of one PyBullet client into observation-sized frames."""
 
     def __init__(self, client_id: int, obs_size_px: int = C.DEFAULT_OBS_SIZE_PX, render_path: str = "fast") -> None:
-        if not isinstance(obs_size_px, int) or isinstance(obs_size_px, bool) or not 16 <= obs_size_px <= 1024:
-            raise ValueError(f"obs_size_px must be an integer in [16, 1024], got {obs_size_px!r}")
+        if not isinstance(obs_size_px, int) or isinstance(obs_size_px, bool) or not C.MIN_OBS_SIZE_PX <= obs_size_px <= C.MAX_OBS_SIZE_PX:
+            raise ValueError(f"obs_size_px must be an integer in [{C.MIN_OBS_SIZE_PX}, {C.MAX_OBS_SIZE_PX}], got {obs_size_px!r}")
         if render_path not in RENDER_PATHS:
             raise ValueError(f"render_path must be one of {RENDER_PATHS}, got {render_path!r}")
         self.client_id = client_id

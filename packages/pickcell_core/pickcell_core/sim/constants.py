@@ -84,6 +84,7 @@ DEPTH_FAR_M = 6.0
 CROP_ROWS_PX = (75, 599)
 CROP_COLS_PX = (350, 845)
 DEFAULT_OBS_SIZE_PX = 160
+MIN_OBS_SIZE_PX, MAX_OBS_SIZE_PX = 16, 1024  # the observation sides a camera renders and every node accepts
 
 # --- episode and task reward -----------------------------------------------------------
 ATTEMPTS_PER_EPISODE = 42
