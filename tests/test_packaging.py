@@ -74,7 +74,7 @@ def test_the_launch_file_refuses_a_policy_without_weights_and_respawns_within_a_
 
 
 @pytest.mark.parametrize("node", NODES)
-def test_params_file_sets_exactly_the_declared_parameters(node):
+def test_params_file_sets_exactly_the_declared_parameters_at_their_defaults(node):
     module = __import__(f"pickcell.{node}_node", fromlist=["PARAMS"])
     declared = {p.name: p for p in module.PARAMS}
     data = yaml.safe_load((ROOT / "params" / f"{node}.yaml").read_text())
@@ -83,6 +83,7 @@ def test_params_file_sets_exactly_the_declared_parameters(node):
     for name, value in values.items():
         p = declared[name]
         assert type(value) is type(p.default) or (isinstance(p.default, list) and isinstance(value, list)), name
+        assert value == p.default, f"{node}.yaml sets {name}: {value!r}, the node's Param table {p.default!r}"
         if p.low is not None:
             assert p.low <= value <= p.high, name
 

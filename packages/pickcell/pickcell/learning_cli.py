@@ -18,7 +18,19 @@ from typing import Annotated
 
 import typer
 
-from pickcell.choices import Critic, Exploration, Failure, ImageTransport, InverseFrom, Loss, Mask, Mode, Preset, WeightsTransport
+from pickcell.choices import (
+    Critic,
+    Exploration,
+    Failure,
+    ImageTransport,
+    InverseFrom,
+    Lambda2Schedule,
+    Loss,
+    Mask,
+    Mode,
+    Preset,
+    WeightsTransport,
+)
 from pickcell.cli_support import OBS_SIZES, Discovery, DomainId, Restarts, WeightsKey
 from pickcell_core.sim.constants import DEFAULT_OBS_SIZE_PX
 
@@ -201,7 +213,10 @@ def _rl_command(algorithm: str):
         relabel_every: Annotated[int | None, typer.Option(min=1, help="bco: updates between labellings of the expert pairs [50].")] = None,
         policy_batch_size: Annotated[int | None, typer.Option(min=1, help="bco: expert pairs per policy update [4].")] = None,
         lambda1: Annotated[float, typer.Option(min=0.0, max=100.0, help="ursfo: weight of the task reward f in r_tot.")] = 1.0,
-        lambda2: Annotated[str, typer.Option(help="ursfo: lambda2 schedule v1 (0 -> 2) or v2 (2 -> 0).")] = "v1",
+        lambda2: Annotated[
+            Lambda2Schedule, typer.Option(help="ursfo: lambda2 schedule: v1 (0 -> peak), v2 (peak -> 0) or none.")
+        ] = Lambda2Schedule.v1,
+        lambda2_peak: Annotated[float, typer.Option(min=0.0, max=100.0, help="ursfo: the schedule's largest lambda2.")] = 2.0,
         lambda2_horizon: Annotated[int, typer.Option(min=0, help="ursfo: steps over which lambda2 changes.")] = 180_000,
         eval_every: Annotated[int, typer.Option(min=0, help="--in-process: steps between greedy evaluations (0: none).")] = 126,
         eval_scenes: Annotated[int, typer.Option(min=1, help="--in-process: unseen scenes per evaluation.")] = 1,
@@ -284,7 +299,12 @@ def _rl_command(algorithm: str):
         size = chosen.pop("obs_size")
         options = {k: v for k, v in chosen.items() if k in defaults} | {"seed": seed, "max_expert_episodes": expert_episodes or 0}
         if algorithm == "ursfo":
-            options |= {"lambda1": lambda1, "lambda2_schedule": lambda2, "lambda2_horizon_steps": lambda2_horizon}
+            options |= {
+                "lambda1": lambda1,
+                "lambda2_schedule": str(lambda2),
+                "lambda2_peak": lambda2_peak,
+                "lambda2_horizon_steps": lambda2_horizon,
+            }
         elif lambda1 != 1.0:
             _fail(ValueError(f"--lambda1 weighs the task reward against URSfO's style reward: it is not an option of {algorithm}"))
         if not in_process:

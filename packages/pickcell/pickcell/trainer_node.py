@@ -99,6 +99,13 @@ RESULTS_LOST_S = 60.0  # an ended episode whose results have not all come by the
 # A wait that returns at once does not see a subscription ready again right after a take
 # (the middleware re-arms it a moment later): the learner polls this long before an update.
 POLL_S = 0.002
+
+
+def own_batch(p: dict) -> dict:
+    """The parameters as a learner's options: batch_size 0 leaves the algorithm's config default."""
+    return {k: v for k, v in p.items() if not (k == "batch_size" and v == 0)}
+
+
 PARAMS = (
     Param("algorithm", "dql", "What to learn", choices=ALGORITHMS),
     Param("out_dir", "runs/trainer", "Checkpoints, metrics.jsonl, TensorBoard events; a run resumes from here"),
@@ -110,7 +117,9 @@ PARAMS = (
     Param("first_seed", 0, "Seed of the first training episode", 0, EVAL_FIRST_SEED - 1),
     Param("seed", 0, "Seeds sampling, exploration and the initial weights", 0, 2**31 - 1),
     Param("width", 1.0, "Q-map network width multiplier (1.0 = the paper's ResNet43-8s; >= 0.15: narrower crashes oneDNN)", 0.15, 4.0),
-    Param("batch_size", 16, "Transitions (or demonstrations, bc: paper 1) per update", 1, 4096),
+    Param(
+        "batch_size", 0, "Transitions (bc: demonstrations) per update; 0: the algorithm's own [dql: 16; ursfo: 16; bco: 8; bc: 1]", 0, 4096
+    ),
     Param("lr", 1e-4, "Adam learning rate of the Q network", 1e-8, 1.0),
     Param("gamma", 0.99, "Discount", 0.0, 1.0),
     Param("tau", 0.02, "Soft update of the target network", 1e-6, 1.0),
@@ -137,6 +146,7 @@ PARAMS = (
     Param("max_demos", 0, "bc: use only the first N episode bags (0: all)", 0, 10**6),
     Param("lambda1", 1.0, "ursfo: weight of the task reward f", 0.0, 100.0),
     Param("lambda2_schedule", "v1", "ursfo: v1 (0 -> 2) or v2 (2 -> 0)", choices=LAMBDA2_SCHEDULES),
+    Param("lambda2_peak", 2.0, "ursfo: the schedule's largest lambda2", 0.0, 100.0),
     Param("lambda2_horizon_steps", 180_000, "ursfo: steps over which lambda2 changes", 0, 10**9),
     Param("d_lr", 4e-4, "ursfo: Adam learning rate of the discriminator", 1e-8, 1.0),
     Param("gp_weight", 10.0, "ursfo: gradient penalty weight on expert pairs", 0.0, 1000.0),
@@ -240,7 +250,7 @@ class TrainerNode(Node):
             return
         try:
             expert_obs = Path(p["expert_obs"]) if p["expert_obs"] else None
-            self.learner = make_rl_learner(p["algorithm"], p, p["obs_size"], device, expert_obs)
+            self.learner = make_rl_learner(p["algorithm"], own_batch(p), p["obs_size"], device, expert_obs)
             self.run = RLRun(self.learner, self.out_dir, p["checkpoint_every"], p["obs_size"], self.meta, p["keep_checkpoints"])
         except (FileNotFoundError, ValueError) as err:  # a checkpoint that cannot be read or does not fit is a ValueError
             raise ParameterError(f"node '{self.get_name()}': {err}") from err
@@ -784,7 +794,7 @@ class TrainerNode(Node):
         except (FileNotFoundError, ValueError) as err:
             self.get_logger().error(str(err))
             raise SystemExit(2) from err
-        cfg = BCConfig(lr=p["lr"], batch_size=p["batch_size"], width=p["width"], augment=p["augment"], seed=p["seed"])
+        cfg = BCConfig(**{k: v for k, v in own_batch(p).items() if k in ("lr", "batch_size", "width", "augment", "seed")})
 
         def announce(path: Path) -> None:
             self.weights_pub.publish(String(data=str(path.resolve())))
