@@ -18,7 +18,7 @@ import statistics
 import tempfile
 from pathlib import Path
 
-from pickcell import bringup, processes
+from pickcell.graph import bringup, processes
 from pickcell_core.episode import run_episode
 from pickcell_core.sim import constants as C
 from pickcell_core.sim.cell import PickingCell

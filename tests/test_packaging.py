@@ -38,7 +38,7 @@ def test_the_launch_file_refuses_a_policy_without_weights_and_respawns_within_a_
     import inspect
 
     from pickcell.cell_nodes import RESPAWNS, launch_refusal
-    from pickcell.cli import up
+    from pickcell.cli.app import up
 
     ckpt = tmp_path / "step_1.safetensors"
     ckpt.write_bytes(b"")

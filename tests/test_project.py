@@ -1,4 +1,4 @@
-"""The project itself: lint, the colcon install, and core's independence from ROS."""
+"""The project itself: lint, the colcon install, the layers' import direction (core free of ROS)."""
 
 from __future__ import annotations
 
@@ -17,18 +17,53 @@ def test_ruff_check_passes():
     assert proc.returncode == 0, proc.stdout + proc.stderr
 
 
-def test_core_never_imports_rclpy():
-    for path in (ROOT / "packages" / "pickcell_core").rglob("*.py"):
-        tree = ast.parse(path.read_text())
-        for node in ast.walk(tree):
-            names = (
-                [a.name for a in node.names]
-                if isinstance(node, ast.Import)
-                else [node.module or ""]
-                if isinstance(node, ast.ImportFrom)
-                else []
-            )
-            assert not any(n.split(".")[0] == "rclpy" for n in names), path
+# The layers, lowest first: a module may import its own layer and those below, never above.
+LAYERS = ("pickcell_core", "pickcell", "pickcell.graph", "pickcell.cli")
+ROS_PACKAGES = {"rclpy", "rosidl_runtime_py", "pickcell_interfaces", "sensor_msgs", "std_msgs", "geometry_msgs", "builtin_interfaces"}
+
+
+def layer(module: str) -> int | None:
+    """The layer of a pickcell module (None: not one of ours)."""
+    parts = module.split(".")
+    if parts[0] == "pickcell_core":
+        return 0
+    if parts[0] != "pickcell":
+        return None
+    return {"graph": 2, "cli": 3}.get(parts[1] if len(parts) > 1 else "", 1)
+
+
+def imported_modules(path: Path) -> list[tuple[int, str]]:
+    """(line, module) of every import in the file at ``path`` (``from pickcell import x``: pickcell.x)."""
+    found = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            found += [(node.lineno, a.name) for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            assert node.level == 0, f"{path}:{node.lineno}: a relative import"
+            top = node.module in ("pickcell", "pickcell_core")
+            found += [(node.lineno, f"{node.module}.{a.name}" if top else node.module) for a in node.names]
+    return found
+
+
+def test_no_module_imports_a_layer_above_its_own():
+    """core -> pickcell (nodes and their support) -> pickcell.graph (processes, bring-up) ->
+    pickcell.cli (the command line): an import upwards, e.g. a node that imports the command
+    line, or the core anything of ROS, fails here with file and line."""
+    upward = []
+    for package_dir in (ROOT / "packages" / "pickcell_core" / "pickcell_core", ROOT / "packages" / "pickcell" / "pickcell"):
+        for path in sorted(package_dir.rglob("*.py")):
+            module = ".".join(path.relative_to(package_dir.parent).with_suffix("").parts)
+            here = layer(module)
+            for line, name in imported_modules(path):
+                there = layer(name)
+                if (there is not None and there > here) or (here == 0 and name.split(".")[0] in ROS_PACKAGES):
+                    upward.append(f"{path.relative_to(ROOT)}:{line}: {module} ({LAYERS[here]}) imports {name}")
+    assert not upward, "imports upwards:\n" + "\n".join(upward)
+
+
+def test_the_layer_check_sees_an_upward_import():
+    assert layer("pickcell.trainer_node") == 1 and layer("pickcell.graph.processes") == 2 and layer("pickcell.cli.app") == 3
+    assert layer("pickcell_core.sim.cell") == 0 and layer("numpy") is None
 
 
 def test_colcon_installed_both_packages_where_ros2_run_looks():

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from pickcell import processes
 from pickcell.cell_nodes import cell_namespace, host_name
+from pickcell.graph import processes
 
 PICKCELL = Path(sys.executable).with_name("pickcell")
 

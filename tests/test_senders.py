@@ -11,7 +11,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile
 from rclpy.topic_endpoint_info import TopicEndpointInfo
 from sensor_msgs.msg import Image
 
-from pickcell import processes
+from pickcell.graph import processes
 from pickcell.senders import UNKNOWN_NODE, Publishers, SenderExecutor, only_from, sender_subscription
 
 LATCHED = QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL)

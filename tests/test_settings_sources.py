@@ -160,7 +160,7 @@ def test_train_options_state_and_take_their_sources_defaults(algorithm):
     default is the trainer node's (bc's: BCConfig's)."""
     import typer.main
 
-    from pickcell.learning_cli import train_app
+    from pickcell.cli.learning import train_app
     from pickcell.trainer_node import PARAMS
     from pickcell_core.learning.presets import PRESETS
 

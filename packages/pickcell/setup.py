@@ -25,7 +25,7 @@ setup(
     python_requires=">=3.11",
     entry_points={
         "console_scripts": [
-            "pickcell = pickcell.cli:main",
+            "pickcell = pickcell.cli.app:main",
             "camera = pickcell.camera_node:main",
             "executor = pickcell.executor_node:main",
             "expert = pickcell.expert_node:main",

@@ -14,7 +14,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
-from pickcell import processes
+from pickcell.graph import processes
 
 BIN = Path(sys.executable).parent
 

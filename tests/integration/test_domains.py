@@ -8,7 +8,7 @@ import pytest
 import rclpy
 from rclpy.node import Node
 
-from pickcell import processes
+from pickcell.graph import processes
 
 pytestmark = pytest.mark.slow
 

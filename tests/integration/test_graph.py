@@ -21,8 +21,8 @@ from rosbags.rosbag2 import Reader
 from sensor_msgs.msg import Image
 from std_msgs.msg import Header
 
-from pickcell import processes
 from pickcell.conversions import image_msg
+from pickcell.graph import processes
 from pickcell.qos import LATCHED
 from pickcell.recorder_node import RECORDED_TOPICS
 from pickcell_core.data.bags import is_complete, pickcell_typestore, read_messages

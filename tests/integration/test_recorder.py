@@ -9,7 +9,7 @@ from pathlib import Path
 import rclpy
 from rclpy.node import Node
 
-from pickcell import processes
+from pickcell.graph import processes
 from pickcell.qos import LATCHED, RESULTS
 from pickcell_core.data.bags import is_complete, pickcell_typestore, read_messages
 from pickcell_interfaces.msg import EpisodeEvent, PickResult

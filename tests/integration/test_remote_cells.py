@@ -184,7 +184,7 @@ def test_static_peers_and_a_discovery_server_reach_the_other_host(hosts, tmp_pat
     """Cells with --discovery peers:<trainer host> or server:<trainer host>:<port> (a
     `pickcell discovery-server` there): a node on the trainer's host discovering the same way
     gets the cell's latched robot_description."""
-    from pickcell import processes
+    from pickcell.graph import processes
 
     trainer_host, cell_host = hosts
     domain = netns_domain(33 if how == "peers" else 34)

@@ -18,7 +18,7 @@ import pytest
 import rclpy
 from rclpy.node import Node
 
-from pickcell import processes
+from pickcell.graph import processes
 from pickcell.qos import RESULTS
 from pickcell_core.data.bags import is_complete, is_repair_leftover, pickcell_typestore, read_messages
 from pickcell_core.episode import run_episode

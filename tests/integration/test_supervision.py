@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from pickcell import processes
+from pickcell.graph import processes
 from pickcell_core.data.bags import BagWriter, pickcell_typestore
 
 from .conftest import BIN, free_domain_id

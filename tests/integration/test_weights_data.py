@@ -18,7 +18,8 @@ from builtin_interfaces.msg import Time
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
 
-from pickcell import processes, weights
+from pickcell import weights
+from pickcell.graph import processes
 from pickcell.qos import WEIGHTS_DATA
 from pickcell_core.learning import checkpoint
 from pickcell_core.learning.qmap import QMapNet

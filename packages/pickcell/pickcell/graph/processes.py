@@ -50,7 +50,7 @@ def params_dir() -> Path:
 
 
 def discovery_variables(spec: str) -> dict[str, str]:
-    """The ROS 2 Jazzy / Fast DDS environment of a discovery spec (cli_support.DISCOVERY_HELP): localhost
+    """The ROS 2 Jazzy / Fast DDS environment of a discovery spec (cli.support.DISCOVERY_HELP): localhost
     and subnet set ROS_AUTOMATIC_DISCOVERY_RANGE; peers:H1,H2 adds ROS_STATIC_PEERS to
     localhost; server:HOST:PORT sets ROS_DISCOVERY_SERVER. ValueError for anything else."""
     kind, _, rest = spec.partition(":")
@@ -189,7 +189,7 @@ class Graph:
     restarts: int = 0  # a cell node that dies is started again up to this many times (0: a death ends the run)
     restarted: list[NodeProcess] = field(default_factory=list)  # started again since the driver last took them
     sim_time: bool = False  # every cell node runs on its cell's simulated clock (use_sim_time)
-    discovery: str = "localhost"  # how its nodes find others (cli_support.DISCOVERY_HELP)
+    discovery: str = "localhost"  # how its nodes find others (cli.support.DISCOVERY_HELP)
     host: str = ""  # cells in /<host>/cell_i, frames <host>/cell_i/... (unique across hosts); '': /cell_i
 
     def __post_init__(self) -> None:

@@ -29,7 +29,7 @@ DISCOVERY_HELP = (
 
 
 def _discovery(spec: str) -> str:
-    from pickcell import processes
+    from pickcell.graph import processes
 
     try:
         processes.discovery_variables(spec)
@@ -76,7 +76,7 @@ def graph_domain(requested: int | None, discovery: str = "localhost") -> int:
     that reaches beyond this host needs it given (every host must use the same): exit 2."""
     import os
 
-    from pickcell import processes
+    from pickcell.graph import processes
 
     if discovery != "localhost" and requested is None and not os.environ.get("ROS_DOMAIN_ID", "").isdigit():
         typer.echo(f"error: --discovery {discovery} needs --domain-id (or ROS_DOMAIN_ID): the same on every host", err=True)
@@ -90,7 +90,7 @@ def graph_domain(requested: int | None, discovery: str = "localhost") -> int:
 @contextmanager
 def graph_errors(interrupted: str = "interrupted: the graph was shut down") -> Iterator[None]:
     """A dead node or a graph that did not come up: exit 1 with the reason; Ctrl-C: exit 130."""
-    from pickcell import processes
+    from pickcell.graph import processes
 
     try:
         yield

@@ -18,7 +18,7 @@ from typing import Annotated
 
 import typer
 
-from pickcell.choices import (
+from pickcell.cli.choices import (
     Critic,
     Exploration,
     Failure,
@@ -31,7 +31,7 @@ from pickcell.choices import (
     Preset,
     WeightsTransport,
 )
-from pickcell.cli_support import OBS_SIZES, Discovery, DomainId, Restarts, WeightsKey
+from pickcell.cli.support import OBS_SIZES, Discovery, DomainId, Restarts, WeightsKey
 from pickcell_core.sim.constants import DEFAULT_OBS_SIZE_PX
 
 train_app = typer.Typer(no_args_is_help=True, help="Train a pick policy: bc, dql, ursfo or bco.")
@@ -75,8 +75,8 @@ def _through_graph(
     """Run the trainer node with ``params`` over ``cells`` cells of its own (a cell node that
     dies is started again up to ``restarts`` times) and those of other commands that join
     (params' remote_cells), discovering as ``discovery`` says; exit with the trainer's code."""
-    from pickcell import bringup, processes
-    from pickcell.cli_support import graph_domain, graph_errors
+    from pickcell.cli.support import graph_domain, graph_errors
+    from pickcell.graph import bringup, processes
     from pickcell_core.learning import checkpoint
 
     def value(v) -> str:
@@ -109,7 +109,7 @@ def _check_out(out: Path, algorithm: str) -> None:
     """Before any work: exit 2 with one line unless ``out`` is a folder this command can write
     (made if missing) whose training checkpoints, if any, are ``algorithm``'s (those that
     cannot be read are left to the resume, which skips them naming them)."""
-    from pickcell.cli_support import writable_folder
+    from pickcell.cli.support import writable_folder
     from pickcell_core.learning import checkpoint
 
     writable_folder(out, "--out")

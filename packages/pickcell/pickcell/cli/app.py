@@ -8,9 +8,9 @@ from typing import Annotated
 
 import typer
 
-from pickcell.choices import Actor, Failure, Mode, Policy, RenderPath
-from pickcell.cli_support import OBS_SIZES, Discovery, DomainId, Restarts, WeightsKey
-from pickcell.learning_cli import evaluate, train_app
+from pickcell.cli.choices import Actor, Failure, Mode, Policy, RenderPath
+from pickcell.cli.learning import evaluate, train_app
+from pickcell.cli.support import OBS_SIZES, Discovery, DomainId, Restarts, WeightsKey
 from pickcell_core.sim.constants import DEFAULT_OBS_SIZE_PX
 
 SimTime = Annotated[
@@ -75,7 +75,7 @@ def episode(
 
 
 def _graph_args(cells: int, domain_id: int | None, log_dir: Path, restarts: int) -> dict:
-    from pickcell.cli_support import graph_domain
+    from pickcell.cli.support import graph_domain
 
     return {"cells": cells, "domain_id": graph_domain(domain_id), "log_dir": log_dir, "restarts": restarts}
 
@@ -97,8 +97,8 @@ def up(
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object per episode and cell.")] = False,
 ) -> None:
     """Start every node of the cell(s) as its own process, run episodes, stop cleanly."""
-    from pickcell import bringup, processes
-    from pickcell.cli_support import graph_errors, usable_checkpoint
+    from pickcell.cli.support import graph_errors, usable_checkpoint
+    from pickcell.graph import bringup, processes
 
     if (policy is Actor.learned) != (checkpoint is not None):
         typer.echo("error: --checkpoint goes with --policy learned, and --policy learned needs it", err=True)
@@ -142,8 +142,8 @@ def record_expert(
     """Record expert episodes (observations, pick points, results) as bags, with a progress bar."""
     from tqdm import tqdm
 
-    from pickcell import bringup, processes
-    from pickcell.cli_support import graph_errors, writable_folder
+    from pickcell.cli.support import graph_errors, writable_folder
+    from pickcell.graph import bringup, processes
 
     writable_folder(out, "--out")
     size = ["-p", f"obs_size:={obs_size}"]
@@ -187,9 +187,9 @@ def serve_cells(
     Runs until Ctrl-C."""
     import socket
 
-    from pickcell import bringup, processes
     from pickcell.cell_nodes import host_name
-    from pickcell.cli_support import graph_domain, graph_errors
+    from pickcell.cli.support import graph_domain, graph_errors
+    from pickcell.graph import bringup, processes
 
     name = host if host is not None else host_name(socket.gethostname())
     domain = graph_domain(domain_id, discovery)
@@ -244,7 +244,7 @@ def bag_repair(
     the whole messages of their MCAP files; a bag without its episode's end is marked incomplete.
     Only a killed recorder's bag (one MCAP file, nothing else) is touched, and its original is
     kept beside the repaired one as <name>.orig; anything else is refused, nothing changed."""
-    from pickcell.processes import repair_bags
+    from pickcell.graph.processes import repair_bags
 
     if path.is_symlink() or not path.is_dir():
         typer.echo(f"error: {path} is not a directory (or is a symbolic link)", err=True)

@@ -1,5 +1,5 @@
 """The episode driver of `pickcell up`, `record-expert` and `train`: over a graph of
-processes (``pickcell.processes``), a driver node resets each cell, collects its pick
+processes (``pickcell.graph.processes``), a driver node resets each cell, collects its pick
 results until the episode ends and summarises it like `pickcell episode`; ``train`` runs
 the trainer node over the cells instead, and ``serve`` (`pickcell cells`) keeps cells up for
 a trainer elsewhere.
@@ -19,7 +19,7 @@ import rclpy
 from rclpy.node import Node
 
 from pickcell.conversions import OUTCOME_NAMES
-from pickcell.processes import Graph, GraphError, init_ros
+from pickcell.graph.processes import Graph, GraphError, init_ros
 from pickcell.qos import LATCHED, RESULTS_LIVE
 from pickcell.recorder_node import RECORDED_TOPICS
 from pickcell_core.data.bags import closed_tries
