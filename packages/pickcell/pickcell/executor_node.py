@@ -111,20 +111,7 @@ class ExecutorNode(Node):
         self.rendered.set()
         self.render_requests = 0  # render requests sent
         self.first_valid_stamp: Time | None = None  # the frame rendered after the last change: the one to pick on
-        # joint_states and tf come in bursts while physics outruns real time (an attempt: up to
-        # ~400 at 30 Hz of simulated time within a fraction of a second): kept deep for the recorder
-        self.joint_pub = self.create_publisher(JointState, "joint_states", STATE_DEPTH)
-        self.tf_pub = self.create_publisher(TFMessage, "tf", STATE_DEPTH)
-        self.tf_static_pub = self.create_publisher(TFMessage, "tf_static", LATCHED_LAST)
-        self.description_pub = self.create_publisher(String, "robot_description", LATCHED_LAST)
-        self.description_pub.publish(String(data=Path(urdf_path()).read_text()))
-        self.arm_tree = ArmTree.of(self.cell.world.robot_id, self.cell.world.client_id)
-        _, fixed = self.arm_tree.transforms(self.cell.world.robot_id, self.cell.world.client_id)
-        self.tf_static_pub.publish(tf_message([*fixed, camera_transform()], self.now(), self.prefix))
-        self.state_rate_hz = p["state_rate_hz"]
-        self.cell.world.observer = self.on_physics
-        rate_hz = self.state_rate_hz if self.state_rate_hz > 0 else 1.0  # the clock goes out at least once a simulated second
-        self.cell.world.observe_every = max(1, round(1.0 / (rate_hz * C.TIME_STEP_S)))
+        self.start_robot_state(p["state_rate_hz"])
         self.result_pub = self.create_publisher(PickResult, "pick_result", RESULTS)
         self.episode_pub = self.create_publisher(EpisodeEvent, "episode", LATCHED)
         self.reset_srv = self.create_service(ResetScene, "reset_scene", self.on_reset, qos_profile=REQUESTS)
@@ -143,6 +130,29 @@ class ExecutorNode(Node):
             result_service_qos_profile=REQUESTS,
             result_timeout=RESULT_TIMEOUT_S,
         )
+        self.start_camera_io()
+        self.get_logger().info("executor up: waiting for reset_scene")
+
+    def start_robot_state(self, state_rate_hz: float) -> None:
+        """Publishers of the arm's joint states, tf, tf_static and robot_description; the
+        world's observer sends the moving ones as physics runs."""
+        # joint_states and tf come in bursts while physics outruns real time (an attempt: up to
+        # ~400 at 30 Hz of simulated time within a fraction of a second): kept deep for the recorder
+        self.joint_pub = self.create_publisher(JointState, "joint_states", STATE_DEPTH)
+        self.tf_pub = self.create_publisher(TFMessage, "tf", STATE_DEPTH)
+        self.tf_static_pub = self.create_publisher(TFMessage, "tf_static", LATCHED_LAST)
+        self.description_pub = self.create_publisher(String, "robot_description", LATCHED_LAST)
+        self.description_pub.publish(String(data=Path(urdf_path()).read_text()))
+        self.arm_tree = ArmTree.of(self.cell.world.robot_id, self.cell.world.client_id)
+        _, fixed = self.arm_tree.transforms(self.cell.world.robot_id, self.cell.world.client_id)
+        self.tf_static_pub.publish(tf_message([*fixed, camera_transform()], self.now(), self.prefix))
+        self.state_rate_hz = state_rate_hz
+        self.cell.world.observer = self.on_physics
+        rate_hz = self.state_rate_hz if self.state_rate_hz > 0 else 1.0  # the clock goes out at least once a simulated second
+        self.cell.world.observe_every = max(1, round(1.0 / (rate_hz * C.TIME_STEP_S)))
+
+    def start_camera_io(self) -> None:
+        """The node that takes depth frames and asks for renders, spun by a thread of its own."""
         # The camera side runs on a node of its own, spun by its own thread: a pick blocks
         # this node's (single-threaded) executor, while frames and render answers keep
         # arriving. (rclpy's multi-threaded executor would poll the running pick and
@@ -157,7 +167,6 @@ class ExecutorNode(Node):
         self.io_executor.add_node(self.io_node)
         self.io_thread = threading.Thread(target=self.spin_io, name="camera_io", daemon=True)
         self.io_thread.start()
-        self.get_logger().info("executor up: waiting for reset_scene")
 
     def camera_intrinsics(self, wait_s: float) -> Intrinsics:
         """The image size and intrinsics of the cell's camera, from its latched camera_info;

@@ -162,6 +162,25 @@ def start_episode(driver: Driver, graph: Graph, cell: int, seed: int, mode: str)
     driver.assign(cell, answer.episode)
 
 
+def wait_for_cells(driver: Driver, graph: Graph) -> None:
+    """Until every cell's reset service answers and its actor (and recorder) subscribe."""
+    for c, client in enumerate(driver.reset_clients):
+        wait_until(driver, graph, client.service_is_ready, READY_TIMEOUT_S, f"/cell_{c}/reset_scene")
+        wanted = {"camera/color/image_raw": {graph.actor}}
+        if graph.record_dir is not None:
+            for topic in graph.record_topics or RECORDED_TOPICS:
+                wanted.setdefault(topic, set()).add("recorder")
+        for topic, listeners in wanted.items():
+            name = f"/cell_{c}/{topic}"
+            wait_until(
+                driver,
+                graph,
+                lambda n=name, w=listeners: w <= {i.node_name for i in driver.get_subscriptions_info_by_topic(n)},
+                READY_TIMEOUT_S,
+                f"{sorted(listeners)} to subscribe to {name}",
+            )
+
+
 def run(
     graph: Graph,
     episodes: int,
@@ -176,21 +195,7 @@ def run(
     driver = Driver(graph.cells)
     try:
         graph.start()
-        for c, client in enumerate(driver.reset_clients):
-            wait_until(driver, graph, client.service_is_ready, READY_TIMEOUT_S, f"/cell_{c}/reset_scene")
-            wanted = {"camera/color/image_raw": {graph.actor}}
-            if graph.record_dir is not None:
-                for topic in graph.record_topics or RECORDED_TOPICS:
-                    wanted.setdefault(topic, set()).add("recorder")
-            for topic, listeners in wanted.items():
-                name = f"/cell_{c}/{topic}"
-                wait_until(
-                    driver,
-                    graph,
-                    lambda n=name, w=listeners: w <= {i.node_name for i in driver.get_subscriptions_info_by_topic(n)},
-                    READY_TIMEOUT_S,
-                    f"{sorted(listeners)} to subscribe to {name}",
-                )
+        wait_for_cells(driver, graph)
         for episode in range(episodes):
             seeds = {c: seed + episode * graph.cells + c for c in range(graph.cells)}
             for c in seeds:

@@ -30,6 +30,7 @@ from pickcell_core.sim.cell import PickingCell
 from pickcell_core.task import DEFAULT_FAILURE
 
 LOG_EVERY = 10
+EVAL_LOGGED = ("picked_per_scene", "return_per_scene", "percent_picked")  # of each greedy evaluation during a run
 REPLAY_NAME = "replay"  # <out_dir>/replay.safetensors + .json: the replay memory of the newest checkpoint
 
 
@@ -228,20 +229,12 @@ def train_rl(
     or greedy, lies where the frame's depth says the workspace is (learning/mask.py)."""
     mask_of(mask, np.zeros((obs_size, obs_size), np.float32))  # a bad name fails before the cell starts
     cell = PickingCell(obs_size)
-    run = RLRun(
-        learner,
-        out_dir,
-        checkpoint_every,
-        obs_size,
-        lambda: {
-            "obs_size": obs_size,
-            "mode": mode,
-            "failure": failure,
-            "mask": mask,
-            "seeds_used": list(range(first_seed, first_seed + run.episodes + 1)),
-        },
-        keep_checkpoints,
-    )
+
+    def meta() -> dict:
+        seeds = list(range(first_seed, first_seed + run.episodes + 1))
+        return {"obs_size": obs_size, "mode": mode, "failure": failure, "mask": mask, "seeds_used": seeds}
+
+    run = RLRun(learner, out_dir, checkpoint_every, obs_size, meta, keep_checkpoints)
 
     def start_episode() -> None:
         cell.reset(first_seed + run.episodes, mode, failure=failure)
@@ -259,11 +252,7 @@ def train_rl(
                     start_episode()
                 if eval_every and learner.step % eval_every == 0:
                     result = evaluate(learner.policy.act, eval_scenes, EVAL_FIRST_SEED, mode, obs_size, failure=failure, mask=mask)
-                    run.log.log(
-                        learner.step,
-                        "eval",
-                        {key: result[key] for key in ("picked_per_scene", "return_per_scene", "percent_picked")},
-                    )
+                    run.log.log(learner.step, "eval", {key: result[key] for key in EVAL_LOGGED})
                     if on_eval:
                         on_eval(learner.step, result)
                 bar.update()

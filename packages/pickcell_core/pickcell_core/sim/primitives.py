@@ -215,52 +215,8 @@ class PickPrimitive:
         try:
             notify("pre_pick")
             self.go(q_pre)
-            notify("approach")
-            touched = self.follow_guarded(lines, lambda: bool(self.world.cup_contacts()))
-            parcels = [b for b in self.world.cup_contacts() if self.world.is_parcel(b)]
-            if not touched or not parcels:
-                raise _AttemptError(Outcome.NO_CONTACT)
-            notify("grip")
-            tip, _ = self.world.tool_pose()
-            parcel = min(parcels, key=lambda b: float(np.linalg.norm(self.world.parcel_pose(b)[0] - target_m)))
-            centre, rot = self.world.parcel_pose(parcel)
-            result.parcel_id = parcel
-            result.accuracy_error_m = face_centre_error_m(tip, approach, centre, rot)
-            self.suction.grip(parcel)
-            offset = C.SIDE_POST_PICK_OFFSET_M if kind == "side" else C.TOP_POST_PICK_OFFSET_M
-            post = tip + np.array(offset)
-            notify("post_pick")
-            retreat = self.plan_line(tip, post, euler, self._q_cmd)
-            if retreat is None:
-                raise _AttemptError(Outcome.UNREACHABLE)
-            self.follow_line(retreat, FAST_SPEED_MPS, guard=None)
-            self.converge()
-            lift = np.array([post[0], post[1], C.LIFT_Z_M])
-            notify("lift")
-            self.go(self._solve_or_abort(lift, euler))
-            notify("turn")
-            self.go(self._solve_or_abort(lift, C.TOP_PICK_EULER))
-            drop = np.array(C.DROP_POSE[0])
-            notify("drop")
-            self.go(self._solve_or_abort(drop, C.DROP_POSE[1]))
-            notify("descent")
-            if self.world.at_rest:
-                view_clear()
-                result.view_cleared = True
-            held = self.suction.held
-            belt_z = C.CONVEYOR_CENTER_M[2] + C.CONVEYOR_HALF_EXTENTS_M[2]
-            centre, rot = self.world.parcel_pose(held)
-            bottom_z = centre[2] - C.PARCEL_EDGE_M / 2 * np.abs(rot[2]).sum()
-            contact = drop - np.array([0.0, 0.0, bottom_z - belt_z])
-            lines = self.plan_guarded(drop, contact, np.array([0.0, 0.0, -1.0]), C.APPROACH_OVERSHOOT_M, C.DROP_POSE[1], self._q_cmd)
-            if lines is None:
-                raise _AttemptError(Outcome.UNREACHABLE)
-            self.follow_guarded(lines, lambda: self.world.conveyor_id in self.world.body_contacts(held))
-            notify("release")
-            self.suction.release()
-            self.world.step(RELEASE_STEPS)
-            if self.world.conveyor_id not in self.world.body_contacts(held):
-                result.outcome = Outcome.DROPPED
+            tip = self._approach_and_grip(lines, target_m, approach, result, notify)
+            self._carry_to_conveyor(tip, kind, euler, result, notify, view_clear)
         except _AttemptError as abort:
             result.outcome = abort.outcome
             self.suction.release()
@@ -270,6 +226,72 @@ class PickPrimitive:
         self.world.settle(SETTLE_BUDGET_STEPS)
         result.sim_steps = self.world.sim_steps - start
         return result
+
+    def _approach_and_grip(
+        self, lines, target_m: np.ndarray, approach: np.ndarray, result: PickResult, notify: Callable[[str], None]
+    ) -> np.ndarray:
+        """The guarded approach from the pre-pick pose; on contact with a parcel, grip the one
+        nearest the target and note it and the accuracy error in ``result``; the tip, m."""
+        notify("approach")
+        touched = self.follow_guarded(lines, lambda: bool(self.world.cup_contacts()))
+        parcels = [b for b in self.world.cup_contacts() if self.world.is_parcel(b)]
+        if not touched or not parcels:
+            raise _AttemptError(Outcome.NO_CONTACT)
+        notify("grip")
+        tip, _ = self.world.tool_pose()
+        parcel = min(parcels, key=lambda b: float(np.linalg.norm(self.world.parcel_pose(b)[0] - target_m)))
+        centre, rot = self.world.parcel_pose(parcel)
+        result.parcel_id = parcel
+        result.accuracy_error_m = face_centre_error_m(tip, approach, centre, rot)
+        self.suction.grip(parcel)
+        return tip
+
+    def _carry_to_conveyor(
+        self,
+        tip: np.ndarray,
+        kind: str,
+        euler: tuple[float, float, float],
+        result: PickResult,
+        notify: Callable[[str], None],
+        view_clear: Callable[[], None],
+    ) -> None:
+        """Post-pick retreat, lift, turn, drop pose (``view_clear`` there if the wall is at
+        rest), guarded descent onto the belt and release; DROPPED in ``result`` if the
+        parcel does not lie on the belt."""
+        offset = C.SIDE_POST_PICK_OFFSET_M if kind == "side" else C.TOP_POST_PICK_OFFSET_M
+        post = tip + np.array(offset)
+        notify("post_pick")
+        retreat = self.plan_line(tip, post, euler, self._q_cmd)
+        if retreat is None:
+            raise _AttemptError(Outcome.UNREACHABLE)
+        self.follow_line(retreat, FAST_SPEED_MPS, guard=None)
+        self.converge()
+        lift = np.array([post[0], post[1], C.LIFT_Z_M])
+        notify("lift")
+        self.go(self._solve_or_abort(lift, euler))
+        notify("turn")
+        self.go(self._solve_or_abort(lift, C.TOP_PICK_EULER))
+        drop = np.array(C.DROP_POSE[0])
+        notify("drop")
+        self.go(self._solve_or_abort(drop, C.DROP_POSE[1]))
+        notify("descent")
+        if self.world.at_rest:
+            view_clear()
+            result.view_cleared = True
+        held = self.suction.held
+        belt_z = C.CONVEYOR_CENTER_M[2] + C.CONVEYOR_HALF_EXTENTS_M[2]
+        centre, rot = self.world.parcel_pose(held)
+        bottom_z = centre[2] - C.PARCEL_EDGE_M / 2 * np.abs(rot[2]).sum()
+        contact = drop - np.array([0.0, 0.0, bottom_z - belt_z])
+        lines = self.plan_guarded(drop, contact, np.array([0.0, 0.0, -1.0]), C.APPROACH_OVERSHOOT_M, C.DROP_POSE[1], self._q_cmd)
+        if lines is None:
+            raise _AttemptError(Outcome.UNREACHABLE)
+        self.follow_guarded(lines, lambda: self.world.conveyor_id in self.world.body_contacts(held))
+        notify("release")
+        self.suction.release()
+        self.world.step(RELEASE_STEPS)
+        if self.world.conveyor_id not in self.world.body_contacts(held):
+            result.outcome = Outcome.DROPPED
 
     def carry_reachable(self, target_m: np.ndarray, kind: str, q_grip: np.ndarray) -> bool:
         """True if post-pick, lift, turn and drop are reachable from a grip at ``target_m``
