@@ -12,7 +12,7 @@
     first_seed: 0                           # Seed of the first training episode
     seed: 0                                 # Seeds sampling, exploration and the initial weights
     width: 1.0                              # Q-map network width multiplier (1.0 = the paper's ResNet43-8s)
-    batch_size: 16                          # Transitions (or demonstrations, bc: paper 1) per update
+    batch_size: 0                           # Transitions (bc: demonstrations) per update; 0: the algorithm's own [dql: 16; ursfo: 16; bco: 8; bc: 1]
     lr: 0.0001                              # Adam learning rate of the Q network
     gamma: 0.99                             # Discount
     tau: 0.02                               # Soft update of the target networks
@@ -35,6 +35,7 @@
     max_demos: 0                            # bc: use only the first N episode bags (0: all)
     lambda1: 1.0                            # ursfo: weight of the task reward f
     lambda2_schedule: v1                    # ursfo: v1 (0 -> 2) or v2 (2 -> 0)
+    lambda2_peak: 2.0                       # ursfo: the schedule's largest lambda2
     lambda2_horizon_steps: 180000           # ursfo: steps over which lambda2 changes
     d_lr: 0.0004                            # ursfo: Adam learning rate of the discriminator
     gp_weight: 10.0                         # ursfo: gradient penalty weight on expert pairs
