@@ -31,6 +31,10 @@
     epsilon_decay_steps: 20000              # over this many environment steps
     augment: false                          # Random rigid rotation + shift of s, a, s' (or image and pixel, bc)
     expert_obs: ""                          # ursfo: folder of expert episode bags (only the colour frames are read)
+    max_expert_episodes: 0                  # ursfo, bco: use only the first N expert bags (0: all)
+    inverse_from: success                   # bco: own transitions the inverse model learns from: success (f > 0) or all
+    relabel_every: 50                       # bco: updates between labellings of the expert pairs
+    policy_batch_size: 4                    # bco: expert pairs per policy update (batch_size: own transitions per inverse-model update)
     demos: ""                               # bc: folder of expert episode bags
     max_demos: 0                            # bc: use only the first N episode bags (0: all)
     lambda1: 1.0                            # ursfo: weight of the task reward f
