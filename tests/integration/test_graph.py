@@ -471,7 +471,8 @@ def test_a_record_all_bag_has_the_viewer_topics_and_a_tf_tree_that_matches_pybul
             messages.setdefault(channel.topic.removeprefix(f"{NS}/"), []).append((message.log_time, decoded))
     assert '<robot name="kr70">' in messages["robot_description"][0][1].data
     assert {m.header.frame_id for _, m in messages["camera/color/image_raw"]} == {f"cell_0/{CAMERA_FRAME}"}
-    assert {m.header.frame_id for topic in ("pick_result", "joint_states") for _, m in messages[topic]} <= {"cell_0/base_link", ""}
+    assert {m.header.frame_id for _, m in messages["pick_result"]} == {"cell_0/base_link"}
+    assert {m.header.frame_id for _, m in messages["joint_states"]} == {""}  # joints, not a frame
     clock_ns = [m.clock.sec * 10**9 + m.clock.nanosec for _, m in messages["clock"]]
     assert clock_ns == sorted(clock_ns) and 0 < clock_ns[-1] < 10**14  # simulated: hours at most, not the wall clock's 1.8e18 ns
     for topic in ("camera/color/image_raw", "pick_result"):

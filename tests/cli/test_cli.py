@@ -13,7 +13,7 @@ import pytest
 from pickcell_core.data.bags import BagWriter, pickcell_typestore
 
 PICKCELL = Path(sys.executable).with_name("pickcell")
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def run(*args: str) -> subprocess.CompletedProcess:

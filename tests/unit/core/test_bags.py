@@ -13,7 +13,7 @@ from rosbags.typesys.stores.ros2_jazzy import std_msgs__msg__String as String
 from pickcell_core.data.bags import BagWriter, is_complete, pickcell_typestore, read_messages, repair, repair_bags
 from pickcell_core.data.demos import demonstrations, episode_bags
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 STORE = pickcell_typestore([ROOT / "msgs_schema" / "pickcell_interfaces" / "msg"])
 
 

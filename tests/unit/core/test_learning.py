@@ -369,7 +369,8 @@ def test_transitions_pair_each_result_with_its_frame_and_the_next_one_in_order()
     assert third.terminated and not third.truncated and third.last and third.next_obs[0, 0, 0] == 13
     assert cell.complete(3)
     cell.add_result(_record(1, 3, 14))  # episode 1 again: the next episode may start before the learner is through
-    assert not cell.complete(4) and cell.complete(4, backlog=None) is False  # s' of its last result is not in
+    assert not cell.complete(4) and not cell.complete(4, backlog=100)  # s' of its last result is not in: no backlog allows it
+    assert cell.waiting_for_frame() and not cell.complete(5)  # (and an end that says 5 attempts waits for a fifth result)
     cell.add_frame((14, 5), _frame(14))
     assert cell.complete(4) and not cell.complete(4, backlog=0)  # one result still waits for the learner
     cell.start(2)

@@ -20,8 +20,10 @@ def test_expert_scores(mode, seed, at_least):
     assert sum(summary["outcomes"].values()) == summary["attempts"]  # exactly one outcome each
 
 
-def test_random_policy_scores_far_below_expert():
+def test_random_policy_scores_far_below_expert_on_the_same_scene():
+    """Random pixels pick some parcels (the policy acts) but under half of what the expert
+    picks on the same scene (random's mean over 10 unseen scenes: 10.8 of 42, expert's 41.9)."""
     cell = PickingCell(obs_size_px=64)
-    summary = run_episode(cell, "random", 0, "side")
+    random, expert = (run_episode(cell, policy, 0, "side") for policy in ("random", "expert"))
     cell.close()
-    assert summary["picked"] < 35
+    assert 1 <= random["picked"] <= expert["picked"] / 2, (random["picked"], expert["picked"])

@@ -13,7 +13,7 @@ import yaml
 
 from pickcell.cell_nodes import ACTORS, CELL_NODES, GRAPH_NODES, RECORDER
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 NODES = (*CELL_NODES, *ACTORS, RECORDER, *GRAPH_NODES)
 
 

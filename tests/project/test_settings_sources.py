@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SOURCES = ("packages", "experiments", "bench")
 SOURCES_OF_SIZES = {"constants.py", "presets.py"}
 SIZE_NAME = re.compile(r"obs_size|size_px", re.IGNORECASE)

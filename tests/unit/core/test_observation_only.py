@@ -15,7 +15,7 @@ from pickcell_core.data.demos import demonstrations, expert_observations
 from pickcell_core.learning.replay import ReplayBuffer
 from pickcell_core.learning.train import make_rl_learner
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 SIZE_PX = 32
 IMAGE = "sensor_msgs/msg/Image"
 NOT_CDR = b"\x07"  # no message deserialises from one byte
