@@ -20,8 +20,9 @@ from rosbags.rosbag2 import Reader
 from sensor_msgs.msg import Image
 from std_msgs.msg import String
 
-from pickcell import discriminator_node, policy_node, processes, trainer_node
+from pickcell import discriminator_node, policy_node, trainer_node
 from pickcell.conversions import image_array
+from pickcell.graph import processes
 from pickcell.qos import LATCHED, RESULTS, WEIGHTS_DATA
 from pickcell.weights import weights_messages
 from pickcell_core.data.bags import BagWriter, pickcell_typestore
@@ -66,7 +67,7 @@ def bc_checkpoint(tmp_path_factory):
     return tmp / "run" / "step_00000100.safetensors", tmp / "run" / "step_00000050.safetensors", tmp / "bags"
 
 
-def test_bc_policy_node_through_the_graph_beats_random_on_an_unseen_scene(bc_checkpoint, tmp_path):
+def test_bc_policy_node_through_the_graph_beats_random_by_far_on_an_unseen_scene(bc_checkpoint, tmp_path):
     seed = EVAL_FIRST_SEED + 7  # disjoint from the demonstration's seed 5
     up = _run(
         ["up", "--policy", "learned", "--checkpoint", str(bc_checkpoint[0]), "--seed", str(seed), "--json", "--log-dir", str(tmp_path)], 4
@@ -76,7 +77,8 @@ def test_bc_policy_node_through_the_graph_beats_random_on_an_unseen_scene(bc_che
     random = run_episode(cell, "random", seed, "side")
     cell.close()
     assert learned["seed"] == seed and learned["attempts"] >= 1
-    assert learned["picked"] > random["picked"], (learned["picked"], random["picked"])
+    # 42 against 10 here (AMD EPYC): a margin of 20 parcels, not just "more"
+    assert learned["picked"] >= random["picked"] + 20, (learned["picked"], random["picked"])
 
 
 def _copy_checkpoint(src: Path, folder: Path) -> Path:
