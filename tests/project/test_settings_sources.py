@@ -187,3 +187,29 @@ def test_train_options_state_and_take_their_sources_defaults(algorithm):
 
 
 BC_OWN = {"steps", "checkpoint_every"}  # bc counts updates: its own defaults (1000), not the RL runs'
+
+
+# options of the cell commands that set a cell node's parameter: (node, parameter)
+CELL_SETTINGS = {"obs_size": ("camera", "obs_size"), "render_path": ("camera", "render_path"), "compressed": ("camera", "compressed")}
+CELL_SETTINGS["failure"] = ("executor", "failure")
+
+
+@pytest.mark.parametrize("command", ["episode", "up", "record-expert", "cells"])
+def test_cell_commands_default_to_their_nodes_parameters(command):
+    """`pickcell episode|up|record-expert|cells`: an option that sets a cell node's parameter
+    defaults to that node's Param default (where the option has a default of its own)."""
+    import importlib
+
+    import typer.main
+
+    from pickcell.cli.app import app
+
+    wrong = []
+    for option in typer.main.get_command(app).commands[command].params:
+        if option.name in CELL_SETTINGS and option.default is not None:
+            node, name = CELL_SETTINGS[option.name]
+            source = {p.name: p.default for p in importlib.import_module(f"pickcell.{node}_node").PARAMS}[name]
+            default = getattr(option.default, "value", option.default)
+            if default != source:
+                wrong.append(f"--{option.name}: default {default!r}, the {node} node's {name} {source!r}")
+    assert not wrong, "\n".join(wrong)
