@@ -33,7 +33,7 @@ from .conftest import BIN, free_domain_id, spin_until
 
 pytestmark = pytest.mark.slow
 NS = "/cell_0"
-SIM_TIME_NODES = ("executor", "executor_camera_io", "camera", "reward", "recorder", "expert")
+SIM_TIME_NODES = ("executor", "_executor_camera_io", "camera", "reward", "recorder", "expert")
 STUCK_UNTIL_RESULTS = 3  # the rogue clock sends 0 until this many picks, then runs backwards from the cell's time
 BACK_PER_TICK_NS = 1_000_000  # 0.1 s less each second (its ticks: the loop's 10 ms)
 CAMERA_INFOS_PER_TICK = 10  # about 1 kHz at the loop's 10 ms

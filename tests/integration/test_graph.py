@@ -329,7 +329,7 @@ def test_a_launch_file_node_name_leaves_one_node_of_each_name(graph):
     try:
         names = lambda: [n for n, ns in probe.get_node_names_and_namespaces() if ns == "/launched"]  # noqa: E731
         spin_until(probe, lambda: len(names()) >= 3, graph=g)
-        assert sorted(names()) == ["camera", "executor", "executor_camera_io"] and all(p.poll() is None for p in procs)
+        assert sorted(names()) == ["_executor_camera_io", "camera", "executor"] and all(p.poll() is None for p in procs)
     finally:
         for proc in procs:
             proc.terminate()

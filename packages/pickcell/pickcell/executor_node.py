@@ -86,6 +86,9 @@ DEPTH_FRAMES_KEPT = 4  # the newest depth frames received, by stamp: the rendere
 CLOCK_HEARTBEAT_S = 1.0  # the clock goes out at least this often (wall time), moving or not
 
 
+IO_NODE = "_executor_camera_io"  # the executor's helper node (hidden: a leading underscore)
+
+
 class ExecutorNode(Node):
     """The cell's world, its pick primitive and its episode bookkeeping."""
 
@@ -158,8 +161,9 @@ class ExecutorNode(Node):
         # arriving. (rclpy's multi-threaded executor would poll the running pick and
         # take the GIL from the physics.)
         # (Named by a remap of its own: a launch file's ``__node:=`` remap names every node of
-        # the process, and two nodes of one name answer each other's parameter services.)
-        self.io_node = Node("executor_camera_io", context=self.context, cli_args=["--ros-args", "-r", "__node:=executor_camera_io"])
+        # the process, and two nodes of one name answer each other's parameter services. Its
+        # name starts with "_": a hidden node, which `ros2 node list` leaves out unless -a.)
+        self.io_node = Node(IO_NODE, context=self.context, cli_args=["--ros-args", "-r", f"__node:={IO_NODE}"])
         fix_use_sim_time(self.io_node)
         self.render_client = self.io_node.create_client(RenderScene, "camera/render_scene")
         self.depth_sub = self.io_node.create_subscription(Image, "camera/depth/image_raw", self.on_depth, qos_profile_sensor_data)
