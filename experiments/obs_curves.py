@@ -2,13 +2,14 @@
 at CPU scale, by the cell's own environment steps.
 
 Every run trains in-process (`train_rl`, the loop of `pickcell train --in-process`) for
-STEPS environment steps on training scenes 10000·seed + i, side mode, ``discard``, 64 px,
-width 0.25 (the scale of experiments/rl_curves.py: where these learners fit two cores).
+STEPS environment steps on training scenes 10000·seed + i, side mode (side+top where the
+variant's name says), ``discard``, 64 px, width 0.25 (the scale of experiments/rl_curves.py:
+where these learners fit two cores).
 Every EVAL_EVERY steps it picks greedily through the fixed unseen scene (seed 1 000 000):
 the curve. Its checkpoints at steps 1000, 2000 and 3000 pick greedily through SCENES unseen
 scenes (seeds 1 000 000 ...): the table. The expert observations are the colour frames of
-the first N bags of 20 recorded expert episodes at 64 px (recorded when missing); the
-learners never read a pick result. Each (variant, seed) is its own process and folder
+the first N bags of 20 recorded expert episodes at 64 px in the run's mode (recorded when
+missing); the learners never read a pick result. Each (variant, seed) is its own process and folder
 (runs/obs_curves/<variant>/seed<k>/), resumable; the result names the CPU and the run's
 wall time. Writes experiments/results/obs_curves.{json,md}.
 
@@ -23,6 +24,7 @@ import sys
 import time
 from pathlib import Path
 
+from pickcell_core.learning.device import cpu_model
 from pickcell_core.learning.presets import preset
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -31,7 +33,7 @@ from rl_curves import OBS_SIZE_PX, ensure_expert_obs, jobs_parser, mean_se, pars
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "experiments" / "results"
 RUNS = ROOT / "runs" / "obs_curves"
-STEPS, EVAL_EVERY, SCENES, MODE, FAILURE = 3000, 250, 10, "side", "discard"
+STEPS, EVAL_EVERY, SCENES, FAILURE = 3000, 250, 10, "discard"
 CHECKPOINTS = (1000, 2000, 3000)
 EXPERT_EPISODES_RECORDED = 20
 # variant -> (algorithm, preset, expert episodes used (0: none), options over the preset)
@@ -44,15 +46,10 @@ VARIANTS: dict[str, tuple[str, str, int, dict]] = {
     "bco_cpu_20ep": ("bco", "cpu", 20, {}),
     "bco_cpu_mask": ("bco", "cpu", 5, {"mask": "workspace"}),  # acting (exploring and greedy) inside the workspace mask
     "dql_cpu_mask": ("dql", "cpu", 0, {"mask": "workspace"}),
+    # side+top mode (the paper leaves it out of RL; its expert's episodes are side+top ones)
+    "bco_cpu_mask_side_top": ("bco", "cpu", 5, {"mask": "workspace", "mode": "side_top"}),
+    "dql_cpu_mask_side_top": ("dql", "cpu", 0, {"mask": "workspace", "mode": "side_top"}),
 }
-
-
-def cpu_model() -> str:
-    """This machine's CPU model (every figure is named with it)."""
-    for line in Path("/proc/cpuinfo").read_text().splitlines():
-        if line.startswith("model name"):
-            return line.split(":", 1)[1].strip()
-    return "unknown"
 
 
 def run_dir(variant: str, seed: int) -> Path:
@@ -77,15 +74,16 @@ def train_one(variant: str, seed: int, until: int = STEPS) -> None:
 
     algorithm, _, episodes, _ = VARIANTS[variant]
     opts = options(variant, seed)
-    obs_size, mask = opts.pop("obs_size"), opts.pop("mask", "none")
+    obs_size, mask, mode = opts.pop("obs_size"), opts.pop("mask", "none"), opts.pop("mode", "side")
     folder = run_dir(variant, seed)
     result_path = folder / "result.json"
     result = json.loads(result_path.read_text()) if result_path.exists() else {"curve": [], "checkpoints": {}, "train_wall_s": 0.0}
-    result |= {"variant": variant, "seed": seed, "algorithm": algorithm, "options": opts, "mask": mask, "steps": STEPS, "cpu": cpu_model()}
+    result |= {"variant": variant, "seed": seed, "algorithm": algorithm, "options": opts, "mask": mask, "mode": mode}
+    result |= {"steps": STEPS, "cpu": cpu_model()}
     result |= {"expert_episodes": episodes, "torch_threads": torch.get_num_threads()}
-    expert = ROOT / "bags" / f"expert_{obs_size}px_{EXPERT_EPISODES_RECORDED}"
+    expert = ROOT / "bags" / f"expert_{obs_size}px_{EXPERT_EPISODES_RECORDED}{'' if mode == 'side' else '_' + mode}"
     if episodes:
-        ensure_expert_obs(expert, obs_size, EXPERT_EPISODES_RECORDED)
+        ensure_expert_obs(expert, obs_size, EXPERT_EPISODES_RECORDED, mode)
     seed_everything(seed)
     learner = make_rl_learner(algorithm, opts, obs_size, torch.device("cpu"), expert if episodes else None)
 
@@ -97,13 +95,13 @@ def train_one(variant: str, seed: int, until: int = STEPS) -> None:
     start_s = time.monotonic()
     if learner.step < until:
         scenes = {"first_seed": 10_000 * seed, "eval_every": EVAL_EVERY, "eval_scenes": 1, "on_eval": on_eval}
-        train_rl(learner, until, folder, 1000, MODE, obs_size, **scenes, progress=False, failure=FAILURE, mask=mask)
+        train_rl(learner, until, folder, 1000, mode, obs_size, **scenes, progress=False, failure=FAILURE, mask=mask)
         result["train_wall_s"] += time.monotonic() - start_s  # this process's share (a resumed run adds up)
     for step in CHECKPOINTS:
         path = folder / f"step_{step:08d}.safetensors"
         if str(step) not in result["checkpoints"] and path.exists():
             policy = QMapPolicy.from_checkpoint(path, torch.device("cpu"))
-            ev = evaluate(policy.act, SCENES, EVAL_FIRST_SEED, MODE, obs_size, failure=FAILURE, mask=mask)
+            ev = evaluate(policy.act, SCENES, EVAL_FIRST_SEED, mode, obs_size, failure=FAILURE, mask=mask)
             result["checkpoints"][str(step)] = {k: ev[k] for k in ("picked_per_scene", "return_per_scene", "percent_picked", "per_scene")}
             if algorithm == "bco":
                 result["checkpoints"][str(step)] |= label_quality(path, expert, episodes)
@@ -162,7 +160,8 @@ def report() -> None:
         wall_text = f"{max(wall):.0f} (max of {len(wall)})" if wall else "—"
         rows.append(f"| {name} | {episodes} | {len(done)} | {' | '.join(cells)} | {reach or '—'} | {wall_text} |")
     note = (
-        f"Greedy evaluation on {SCENES} unseen scenes (seeds 1 000 000 ...), side, {FAILURE}, {OBS_SIZE_PX} px: parcels picked per "
+        f"Greedy evaluation on {SCENES} unseen scenes (seeds 1 000 000 ...), side mode (side+top: the _side_top variants), "
+        f"{FAILURE}, {OBS_SIZE_PX} px: parcels picked per "
         "scene (of 42), mean over the scenes per seed, then mean ± standard error over seeds (each seed's in brackets). "
         f"Expert observations: colour frames only. CPU: {', '.join(cpus)}; one torch thread per run, two runs side by side."
     )

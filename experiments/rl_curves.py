@@ -109,15 +109,15 @@ def train_one(variant: str, seed: int) -> None:
     result_path.write_text(json.dumps(result))
 
 
-def ensure_expert_obs(folder: Path, obs_size: int, episodes: int) -> None:
-    """Record expert episodes at ``obs_size`` through the node graph unless present (one
-    run records them, the others wait for it: the lock)."""
+def ensure_expert_obs(folder: Path, obs_size: int, episodes: int, mode: str = MODE) -> None:
+    """Record expert episodes at ``obs_size`` in ``mode`` through the node graph unless
+    present (one run records them, the others wait for it: the lock)."""
     folder.parent.mkdir(parents=True, exist_ok=True)
     with (folder.parent / f"{folder.name}.lock").open("w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         if not any(folder.rglob("metadata.yaml")):
             cmd = [str(Path(sys.executable).with_name("pickcell")), "record-expert", "--episodes", str(episodes)]
-            cmd += ["--obs-size", str(obs_size), "--out", str(folder), "--log-dir", str(ROOT / "runs" / "record-rl")]
+            cmd += ["--obs-size", str(obs_size), "--mode", mode, "--out", str(folder), "--log-dir", str(ROOT / "runs" / "record-rl")]
             subprocess.run(cmd, check=True)
 
 

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import platform
 import random
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -36,3 +38,13 @@ def set_threads(threads: int) -> None:
         raise ValueError(f"threads must be >= 0, got {threads}")
     if threads:
         torch.set_num_threads(threads)
+
+
+def cpu_model(cpuinfo: Path = Path("/proc/cpuinfo")) -> str:
+    """This machine's CPU model, as results name it beside their figures (torch and PyBullet
+    run 2-3.5x apart between x86-64 CPUs)."""
+    if cpuinfo.exists():
+        for line in cpuinfo.read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    return platform.processor() or "unknown"
