@@ -46,8 +46,10 @@ $(VENV)/.tools: $(VENV)/.deps
 demo: setup
 	$(BIN)/pickcell episode --policy expert --seed 0 --mode side --save-frames runs/demo
 
+# Two workers, one test file each at a time (a file's module-scoped graph starts once);
+# every test's graph is on a ROS domain of its worker's own (tests/domains.py).
 test: setup
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n 2 --dist loadfile
 
 lint: setup
 	$(BIN)/ruff check . && $(BIN)/ruff format --check .

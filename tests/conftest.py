@@ -6,6 +6,9 @@ import hashlib
 import os
 from pathlib import Path
 
+if "PYTEST_XDIST_WORKER" in os.environ:  # two workers on two cores: one OpenMP thread each (and in their nodes)
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+
 import numpy as np
 import pytest
 

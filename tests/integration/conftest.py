@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import os
 import sys
 import time
 from pathlib import Path
 
 import pytest
 import rclpy
+from domains import free_domain_id
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -16,12 +16,9 @@ from rclpy.parameter_client import AsyncParameterClient
 
 from pickcell.graph import processes
 
+__all__ = ["free_domain_id"]  # the tests' domains, imported from here by the integration tests
+
 BIN = Path(sys.executable).parent
-
-
-def free_domain_id() -> int:
-    """A ROS_DOMAIN_ID of its own for this test session (0-232 are valid)."""
-    return 101 + os.getpid() % 100
 
 
 @pytest.fixture(scope="module")

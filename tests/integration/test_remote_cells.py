@@ -58,8 +58,8 @@ print(got[0] if got else 0)
 
 
 def netns_domain(offset: int) -> int:
-    """A ROS domain for a graph inside the test's namespaces (1-134: within ROS's 0-232 for any
-    pid; no graph outside the namespaces can reach it there)."""
+    """A ROS domain for a graph inside the test's namespaces (1-129: within ROS's 0-232 for any
+    worker; no graph outside the namespaces can reach it there)."""
     return free_domain_id() - 100 + offset
 
 

@@ -3,10 +3,10 @@ this process, and named from the graph (waiting for a node the graph does not na
 
 from __future__ import annotations
 
-import os
 import time
 
 import rclpy
+from domains import free_domain_id
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from rclpy.topic_endpoint_info import TopicEndpointInfo
 from sensor_msgs.msg import Image
@@ -19,7 +19,7 @@ LATCHED = QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 def test_each_message_comes_with_its_publishers_gid_and_only_the_named_node_is_taken():
     context = rclpy.Context()
-    processes.init_ros(101 + os.getpid() % 100 + 31, context)  # (the integration tests' free_domain_id() + 31)
+    processes.init_ros(free_domain_id() + 31, context)
     try:
         make = lambda name, ns="/": rclpy.create_node(name, namespace=ns, context=context)  # noqa: E731
         listener, camera, rogue = make("listener"), make("camera", "/cell_0"), make("rogue")
