@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import json
 import sys
-import time
 from pathlib import Path
 
 from pickcell_core.learning.device import cpu_model
@@ -34,7 +33,8 @@ ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "experiments" / "results"
 RUNS = ROOT / "runs" / "obs_curves"
 STEPS, EVAL_EVERY, SCENES, FAILURE = 3000, 250, 10, "discard"
-CHECKPOINTS = (1000, 2000, 3000)
+CHECKPOINTS, CHECKPOINT_EVERY = (1000, 2000, 3000), 1000
+GAP_S = 60.0  # rows of a run come every 10 steps (a few s); a longer silence is no training
 EXPERT_EPISODES_RECORDED = 20
 # variant -> (algorithm, preset, expert episodes used (0: none), options over the preset)
 VARIANTS: dict[str, tuple[str, str, int, dict]] = {
@@ -77,7 +77,7 @@ def train_one(variant: str, seed: int, until: int = STEPS) -> None:
     obs_size, mask, mode = opts.pop("obs_size"), opts.pop("mask", "none"), opts.pop("mode", "side")
     folder = run_dir(variant, seed)
     result_path = folder / "result.json"
-    result = json.loads(result_path.read_text()) if result_path.exists() else {"curve": [], "checkpoints": {}, "train_wall_s": 0.0}
+    result = json.loads(result_path.read_text()) if result_path.exists() else {"curve": [], "checkpoints": {}}
     result |= {"variant": variant, "seed": seed, "algorithm": algorithm, "options": opts, "mask": mask, "mode": mode}
     result |= {"steps": STEPS, "cpu": cpu_model()}
     result |= {"expert_episodes": episodes, "torch_threads": torch.get_num_threads()}
@@ -92,11 +92,10 @@ def train_one(variant: str, seed: int, until: int = STEPS) -> None:
         result_path.write_text(json.dumps(result))
 
     folder.mkdir(parents=True, exist_ok=True)
-    start_s = time.monotonic()
     if learner.step < until:
         scenes = {"first_seed": 10_000 * seed, "eval_every": EVAL_EVERY, "eval_scenes": 1, "on_eval": on_eval}
-        train_rl(learner, until, folder, 1000, mode, obs_size, **scenes, progress=False, failure=FAILURE, mask=mask)
-        result["train_wall_s"] += time.monotonic() - start_s  # this process's share (a resumed run adds up)
+        train_rl(learner, until, folder, CHECKPOINT_EVERY, mode, obs_size, **scenes, progress=False, failure=FAILURE, mask=mask)
+    result["train_wall_s"] = train_wall_s(folder / "metrics.jsonl", STEPS)
     for step in CHECKPOINTS:
         path = folder / f"step_{step:08d}.safetensors"
         if str(step) not in result["checkpoints"] and path.exists():
@@ -107,6 +106,34 @@ def train_one(variant: str, seed: int, until: int = STEPS) -> None:
                 result["checkpoints"][str(step)] |= label_quality(path, expert, episodes)
             result_path.write_text(json.dumps(result))
     result_path.write_text(json.dumps(result))
+
+
+def train_wall_s(metrics: Path, until: int) -> float:
+    """A run's wall time to step ``until`` from its own metrics rows, over every process that
+    ran it. A row whose step is below the last one's starts a resumed process, which goes on
+    from the checkpoint at or below its first step: what the one before did past that
+    checkpoint is not the run's. A row over GAP_S after the last one goes on from the last
+    one's step: the silence (a process stopped, or none running) is not the run's either.
+    The steps before each stretch's first row are counted at its own pace."""
+    rows = [json.loads(line) for line in metrics.read_text().splitlines() if line.strip()]
+    stretches: list[tuple[int, list[dict]]] = []  # (the step it starts from, its rows)
+    for row in rows:
+        last = stretches[-1][1][-1] if stretches else None
+        if last is None or row["step"] < last["step"]:
+            start = (row["step"] - 1) // CHECKPOINT_EVERY * CHECKPOINT_EVERY if last else 0
+            stretches = [(s, [r for r in rs if r["step"] <= start]) for s, rs in stretches]
+            stretches.append((start, [row]))
+        elif row["time_s"] - last["time_s"] > GAP_S:
+            stretches.append((last["step"], [row]))
+        else:
+            stretches[-1][1].append(row)
+    total_s = 0.0
+    for start, stretch in stretches:
+        used = [r for r in stretch if r["step"] <= until]
+        if len(used) > 1 and used[-1]["step"] > used[0]["step"]:
+            pace_s = (used[-1]["time_s"] - used[0]["time_s"]) / (used[-1]["step"] - used[0]["step"])
+            total_s += pace_s * (used[-1]["step"] - start)
+    return total_s
 
 
 def label_quality(path: Path, expert: Path, episodes: int) -> dict:
@@ -143,9 +170,12 @@ def report() -> None:
     runs: dict[str, dict[str, dict]] = json.loads(committed.read_text()) if committed.exists() else {}
     for path in sorted(RUNS.glob("*/seed*/result.json")):
         r = json.loads(path.read_text())
+        if (path.parent / "metrics.jsonl").exists():
+            r["train_wall_s"] = train_wall_s(path.parent / "metrics.jsonl", STEPS)
         runs.setdefault(r["variant"], {})[str(r["seed"])] = r
     head = " | ".join(f"at {s} steps" for s in CHECKPOINTS)
-    rows = [f"| variant | expert episodes | seeds | {head} | first 30 / 40 on the fixed scene (steps, per seed) | train wall, min |"]
+    reach_head, wall_head = "first 30 / 40 on the fixed scene (steps, per seed)", f"train wall to {STEPS}, min: max (per seed)"
+    rows = [f"| variant | expert episodes | seeds | {head} | {reach_head} | {wall_head} |"]
     rows.append("|---|---|---|" + "---|" * len(CHECKPOINTS) + "---|---|")
     cpus = sorted({r.get("cpu", "unknown") for v in runs.values() for r in v.values()})
     for name, (_, _, episodes, _) in VARIANTS.items():
@@ -157,13 +187,15 @@ def report() -> None:
             cells.append(f"{mean_se(values)} ({per_seed})" if len(values) > 1 else mean_se(values))
         reach = ", ".join(" / ".join(str(first_reaching(r["curve"], n) or "—") for n in (30, 40)) for _, r in sorted(done.items()))
         wall = [r["train_wall_s"] / 60 for r in done.values() if str(STEPS) in r.get("checkpoints", {})]
-        wall_text = f"{max(wall):.0f} (max of {len(wall)})" if wall else "—"
+        wall_text = f"{max(wall):.0f} ({', '.join(f'{w:.0f}' for w in wall)})" if wall else "—"
         rows.append(f"| {name} | {episodes} | {len(done)} | {' | '.join(cells)} | {reach or '—'} | {wall_text} |")
     note = (
         f"Greedy evaluation on {SCENES} unseen scenes (seeds 1 000 000 ...), side mode (side+top: the _side_top variants), "
         f"{FAILURE}, {OBS_SIZE_PX} px: parcels picked per "
         "scene (of 42), mean over the scenes per seed, then mean ± standard error over seeds (each seed's in brackets). "
-        f"Expert observations: colour frames only. CPU: {', '.join(cpus)}; one torch thread per run, two runs side by side."
+        f"Expert observations: colour frames only. CPU: {', '.join(cpus)}; one torch thread per run, "
+        "two or three runs side by side on two cores. "
+        "Train wall: from each run's own metrics over every process that ran it (experiments/obs_curves.py train_wall_s)."
     )
     (RESULTS / "obs_curves.md").write_text("\n".join([note, "", *rows]) + "\n")
     committed.write_text(json.dumps(runs, indent=1))

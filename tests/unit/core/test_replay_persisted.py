@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 import torch
 
+from pickcell_core.learning import checkpoint
 from pickcell_core.learning.dql import DQL, DQLConfig
 from pickcell_core.learning.replay import ReplayBuffer
 from pickcell_core.learning.train import REPLAY_NAME, RLRun
@@ -73,3 +76,27 @@ def test_a_resumed_run_gets_the_replay_of_its_checkpoint_and_a_stale_one_is_left
     third = run()
     assert len(third.replay) == 0 and "the replay memory starts empty" in capsys.readouterr().out
     third.log.close()
+
+
+def test_each_checkpoint_carries_the_runs_wall_time_over_the_processes_that_ran_it(tmp_path):
+    def run() -> RLRun:
+        learner = DQL(DQLConfig(width=0.25, replay_size=20, seed_steps=1000), torch.device("cpu"))
+        return RLRun(learner, tmp_path, checkpoint_every=5, obs_size=SHAPE[0], meta=dict)
+
+    rng = np.random.default_rng(0)
+    first = run()
+    first.start_episode(_frame(rng))
+    for _ in range(7):  # checkpoints at 5; steps 6, 7 are lost with the process
+        first.step((1, 2), 0.5, _frame(rng), False, False, "success")
+    first.log.close()
+    at_5 = checkpoint.read_meta(tmp_path / "step_00000005.safetensors")["train_wall_s"]
+    start_s = time.monotonic()
+    second = run()
+    assert second.learner.step == 5
+    second.start_episode(_frame(rng))
+    for _ in range(5):
+        second.step((1, 2), 0.5, _frame(rng), False, False, "success")
+    second_s = time.monotonic() - start_s
+    second.log.close()
+    at_10 = checkpoint.read_meta(tmp_path / "step_00000010.safetensors")["train_wall_s"]
+    assert 0 < at_5 < at_10 <= at_5 + second_s

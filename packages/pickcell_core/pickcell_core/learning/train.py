@@ -125,7 +125,9 @@ class RLRun:
     replay, an update when one is due, metrics, a checkpoint every ``checkpoint_every`` steps.
     Resumes from the newest readable checkpoint in ``out_dir``, with the replay memory saved
     with it (``REPLAY_NAME``; a replay of another step is left and the memory starts empty).
-    Only the ``keep_checkpoints`` newest checkpoints stay (0: all)."""
+    Only the ``keep_checkpoints`` newest checkpoints stay (0: all). Each checkpoint carries
+    ``train_wall_s``: the run's wall time up to it, over every process that ran it (a killed
+    process's time past its last checkpoint is not counted: the resumed run does that work again)."""
 
     def __init__(
         self, learner, out_dir: Path, checkpoint_every: int, obs_size: int, meta: Callable[[], dict], keep_checkpoints: int = 0
@@ -134,6 +136,7 @@ class RLRun:
         self.log = RunLog(out_dir, keep_checkpoints)
         resumed = self.log.resume(learner) or {}
         self.episodes = int(resumed.get("episodes", 0))  # episodes finished, over every cell
+        self.wall_before_s, self.started_s = float(resumed.get("train_wall_s", 0.0)), time.monotonic()
         self.replay = ReplayBuffer(learner.cfg.replay_size, (obs_size, obs_size, 3), seed=learner.cfg.seed + self.episodes)
         if resumed:
             self._load_replay()
@@ -180,7 +183,8 @@ class RLRun:
 
     def save(self) -> Path:
         """Checkpoint now (learner state + ``meta()``), then the replay memory beside it."""
-        self.last_checkpoint = self.log.save(self.learner, self.meta() | {"episodes": self.episodes})
+        wall_s = self.wall_before_s + time.monotonic() - self.started_s
+        self.last_checkpoint = self.log.save(self.learner, self.meta() | {"episodes": self.episodes, "train_wall_s": wall_s})
         tensors, meta = self.replay.state()
         checkpoint.save(self.log.out_dir / REPLAY_NAME, tensors, meta | {"algorithm": "replay", "step": self.learner.step})
         return self.last_checkpoint
