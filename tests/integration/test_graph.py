@@ -46,6 +46,7 @@ EXPECTED_TOPICS = {
     f"{NS}/joint_states": "sensor_msgs/msg/JointState",
     f"{NS}/pick_result": "pickcell_interfaces/msg/PickResult",
     f"{NS}/episode": "pickcell_interfaces/msg/EpisodeEvent",
+    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",  # every node's health, as diagnostic_updater's
 }
 EXPECTED_SERVICES = {
     f"{NS}/reset_scene": "pickcell_interfaces/srv/ResetScene",

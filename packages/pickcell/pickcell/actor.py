@@ -41,6 +41,7 @@ from std_srvs.srv import Trigger
 from pickcell import runtime
 from pickcell.cell_clock import CHECKING_CLOCK_TICKS
 from pickcell.conversions import camera_intrinsics, check_stamp, parcel_poses, received_image
+from pickcell.diagnostics import Diagnostics
 from pickcell.params import Param, declare_all
 from pickcell.qos import LATCHED, LATCHED_LAST
 from pickcell.senders import Publishers, only_from, participant, sender_subscription
@@ -72,6 +73,7 @@ class ActorNode(Node):
     def __init__(self, name: str, parts: tuple[str, ...], params: tuple[Param, ...]) -> None:
         super().__init__(name)
         self.params = declare_all(self, params, CHECKING_CLOCK_TICKS)  # (its frames are checked against its clock)
+        self.diagnostics = Diagnostics(self)
         self.intrinsics: Intrinsics | None = None  # the camera's, once its camera_info came and was accepted
         self.camera_info_raw = b""  # the last camera_info read (serialised): the same bytes again are not read
         self.camera_seen = False  # an image of the camera's intrinsics came: they hold until the episode's end
@@ -122,6 +124,7 @@ class ActorNode(Node):
     def refuse_input(self, topic: str, reason: str, sender: str) -> None:
         """A message refused: counted, logged at most every LOG_EVERY_S."""
         self.refused_inputs += 1
+        self.diagnostics.refuse("input", f"{topic} from {sender}: {reason}")
         self.get_logger().warning(
             f"refused {topic} from {sender}: {reason} [{self.refused_inputs} refused]", throttle_duration_sec=LOG_EVERY_S
         )
@@ -159,6 +162,7 @@ class ActorNode(Node):
             return
         self.camera_info_raw, self.camera_seen = raw, False
         refused = self.use_camera(intrinsics)
+        self.diagnostics.problem(f"not acting on this camera: {refused}" if refused else "")
         if refused:
             self.intrinsics = None
             self.get_logger().error(f"not acting on this camera: {refused}")
@@ -169,6 +173,7 @@ class ActorNode(Node):
 
     def refuse_camera_info(self, reason: str) -> None:
         self.refused_camera_infos += 1
+        self.diagnostics.refuse("camera_info", reason)
         self.get_logger().warning(
             f"refused a camera_info: {reason} [{self.refused_camera_infos} refused]", throttle_duration_sec=LOG_EVERY_S
         )
@@ -192,7 +197,9 @@ class ActorNode(Node):
             array = received_image(msg, encoding, self.intrinsics.width_px, self.get_clock().now().nanoseconds)
         except ValueError as err:
             self.get_logger().warning(f"dropped {part} image: {err}")
+            self.diagnostics.refuse("image", f"{part}: {err}")
             return
+        self.diagnostics.count(f"{part}_images")
         self.camera_seen = True
         self.add_part(msg.header.stamp, part, array)
 
@@ -202,6 +209,7 @@ class ActorNode(Node):
             poses = parcel_poses(msg)
         except ValueError as err:
             self.get_logger().warning(f"dropped parcel poses: {err}")
+            self.diagnostics.refuse("poses", str(err))
             return
         self.add_part(msg.header.stamp, "poses", poses)
 
@@ -257,6 +265,7 @@ class ActorNode(Node):
             return
         self.tried.add(key)
         self.in_flight += 1
+        self.diagnostics.count("goals")
         goal = ExecutePick.Goal(row=float(pixel[0]), col=float(pixel[1]))
         goal.frame_stamp.sec, goal.frame_stamp.nanosec = key
         self.pick_client.send_goal_async(goal).add_done_callback(self.on_goal_sent)
@@ -264,6 +273,7 @@ class ActorNode(Node):
     def on_goal_sent(self, future) -> None:
         handle = future.result()
         if not handle.accepted:
+            self.diagnostics.count("goals_refused_by_executor")
             self.goal_ended("the executor refused the goal")
             return
         handle.get_result_async().add_done_callback(self.on_result)

@@ -25,6 +25,7 @@ from std_srvs.srv import Trigger
 
 from pickcell import runtime
 from pickcell.conversions import COMPRESSED_SUFFIX, camera_info_msg, compressed_msg, image_msg, pose_msg
+from pickcell.diagnostics import Diagnostics
 from pickcell.params import FRAME_PREFIX, Param, declare_all
 from pickcell.qos import LATCHED_LAST
 from pickcell_core.sim.camera import RENDER_PATHS, Camera
@@ -49,6 +50,7 @@ class CameraNode(Node):
     def __init__(self) -> None:
         super().__init__("camera")
         p = declare_all(self, PARAMS)
+        self.diagnostics = Diagnostics(self)
         self.frame_id, self.base_frame = p["frame_prefix"] + p["frame_id"], p["frame_prefix"] + BASE_FRAME
         self.world = World()  # the visual copy, never stepped
         self.camera = Camera(self.world.client_id, p["obs_size"], p["render_path"])
@@ -68,6 +70,15 @@ class CameraNode(Node):
         self.get_logger().info(f"camera up: {p['obs_size']} px, {p['render_path']} render path")
 
     def on_render_scene(self, request: RenderScene.Request, response: RenderScene.Response) -> RenderScene.Response:
+        """Render a frame of the executor's state; a request that cannot be rendered is refused."""
+        response = self.render_scene(request, response)
+        if response.success:
+            self.diagnostics.count("frames")
+        else:
+            self.diagnostics.refuse("render", response.message)
+        return response
+
+    def render_scene(self, request: RenderScene.Request, response: RenderScene.Response) -> RenderScene.Response:
         """Mirror the executor's state, then render and publish a frame."""
         if len(request.ids) != len(request.poses) or len(request.ids) != len(request.colors) or len(request.joint_positions) != 6:
             response.success, response.message = False, "ids, poses and colors must have one entry per parcel, joint_positions six"

@@ -15,6 +15,7 @@ from std_msgs.msg import String
 
 from pickcell import runtime
 from pickcell.conversions import image_array
+from pickcell.diagnostics import Diagnostics
 from pickcell.params import WEIGHTS_DIR, Param, ParameterError, check_weights_path, declare_all, load_checkpoint_param, weights_folder
 from pickcell.qos import LATCHED, REQUESTS
 from pickcell_core.learning.device import DEVICES, resolve_device, set_threads
@@ -37,6 +38,7 @@ class DiscriminatorNode(Node):
     def __init__(self) -> None:
         super().__init__("discriminator")
         p = declare_all(self, PARAMS)
+        self.diagnostics = Diagnostics(self)
         set_threads(p["torch_threads"])
         self.device = resolve_device(p["device"])
         self.disc = self.load(p["checkpoint"])
@@ -52,17 +54,21 @@ class DiscriminatorNode(Node):
         refused = check_weights_path(msg.data, self.weights_dir)
         if refused:
             self.get_logger().error(f"kept the current weights: {refused}")
+            self.diagnostics.refuse("weights_path", refused)
             return
         try:
             self.disc = self.load(msg.data, "a path on discriminator/weights")
         except ParameterError as err:
             self.get_logger().error(f"kept the current weights: {err}")
+            self.diagnostics.refuse("weights_path", str(err))
             return
         self.get_logger().info(f"loaded the discriminator from {msg.data}")
 
     def on_request(self, request: ScoreTransitions.Request, response: ScoreTransitions.Response) -> ScoreTransitions.Response:
         if len(request.states) != len(request.next_states):
-            self.get_logger().warning(f"refused: {len(request.states)} states but {len(request.next_states)} next states")
+            reason = f"{len(request.states)} states but {len(request.next_states)} next states"
+            self.get_logger().warning(f"refused: {reason}")
+            self.diagnostics.refuse("batch", reason)
             return response
         size = self.disc.obs_size
         try:
@@ -70,7 +76,9 @@ class DiscriminatorNode(Node):
             nxt = [image_array(m, "rgb8", size) for m in request.next_states]
         except ValueError as err:
             self.get_logger().warning(f"refused a batch: {err}")
+            self.diagnostics.refuse("batch", str(err))
             return response
+        self.diagnostics.count("pairs", len(obs))
         if obs:
             response.scores = score(self.disc, np.stack(obs), np.stack(nxt)).astype(np.float32).tolist()
         return response

@@ -50,6 +50,7 @@ from tf2_msgs.msg import TFMessage
 
 from pickcell import runtime
 from pickcell.conversions import OUTCOME_CODES, camera_intrinsics, pose_msg, received_image, tf_message
+from pickcell.diagnostics import Diagnostics
 from pickcell.params import FRAME_PREFIX, Param, ParameterError, declare_all, fix_use_sim_time
 from pickcell.qos import CLOCK, LATCHED, LATCHED_LAST, REQUESTS, RESULTS
 from pickcell_core.sim import constants as C
@@ -95,6 +96,7 @@ class ExecutorNode(Node):
     def __init__(self) -> None:
         super().__init__("executor")
         p = declare_all(self, PARAMS)
+        self.diagnostics = Diagnostics(self)
         self.capture_timeout_s, self.failure, self.prefix = p["capture_timeout_s"], p["failure"], p["frame_prefix"]
         intrinsics = self.camera_intrinsics(p["camera_wait_s"])
         self.obs_size = intrinsics.width_px
@@ -191,6 +193,7 @@ class ExecutorNode(Node):
             depth = received_image(msg, "32FC1", self.obs_size, RosTime.from_msg(self.now()).nanoseconds)
         except ValueError as err:
             self.get_logger().error(f"dropped a depth image: {err}")
+            self.diagnostics.refuse("depth", str(err))
             return
         with self.frame_arrived:
             self.depth_frames.setdefault(stamp_key(msg.header.stamp), self.deprojector.xyz(depth))
@@ -205,6 +208,7 @@ class ExecutorNode(Node):
         except ValueError as err:
             response.success, response.message = False, str(err)
             self.get_logger().warning(f"refused reset (seed {request.seed}): {str(err)[:200]}")
+            self.diagnostics.refuse("reset", str(err))
             return response
         with self.lock:
             self.rendered.wait(timeout=self.capture_timeout_s)  # the last episode's last frame goes out before this one starts
@@ -212,6 +216,7 @@ class ExecutorNode(Node):
             self.changes += 1
             self.cell.reset(request.seed, mode, capture=False, failure=self.failure)
             self.episode_counter += 1
+            self.diagnostics.set("episode", self.episode_counter)
             self.publish_episode(EpisodeEvent.STARTED)  # before the first frame, so recorders catch it
             self.capture()
             self.publish_joints()
@@ -224,8 +229,10 @@ class ExecutorNode(Node):
         logged with the count so far; accept the others."""
         reason = self.refusal(goal, depth_needed=False)
         if not reason:
+            self.diagnostics.count("goals")
             return GoalResponse.ACCEPT
         self.refused_goals += 1
+        self.diagnostics.refuse("goal", f"({goal.row}, {goal.col}): {reason}")
         self.get_logger().warning(f"refused goal ({goal.row}, {goal.col}) [{self.refused_goals} refused]: {reason}")
         return GoalResponse.REJECT
 
@@ -241,6 +248,7 @@ class ExecutorNode(Node):
             if reason:
                 goal_handle.abort()
                 self.get_logger().warning(f"rejected goal ({goal.row}, {goal.col}): {reason}")
+                self.diagnostics.refuse("goal", f"({goal.row}, {goal.col}): {reason}")
                 return ExecutePick.Result(
                     outcome=PickResult.REJECTED,
                     accuracy_error_m=math.nan,
@@ -314,6 +322,7 @@ class ExecutorNode(Node):
         chosen on that frame, is checked."""
         if not self.render_client.wait_for_service(timeout_sec=self.capture_timeout_s):
             self.get_logger().error("camera/render_scene is not available: no new frame")
+            self.diagnostics.fail("camera/render_scene is not available: no new frame")
             return
         world = self.cell.world
         self.publish_clock()  # before the frame of this moment
@@ -336,6 +345,7 @@ class ExecutorNode(Node):
         answer = future.result()
         if not answer.success:
             self.get_logger().error(f"the camera did not render: {answer.message}")
+            self.diagnostics.fail(f"the camera did not render: {answer.message}")
         if number != self.render_requests:
             return  # a newer render is on its way: its frame is the first valid one
         self.first_valid_stamp = answer.stamp

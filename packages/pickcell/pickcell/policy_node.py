@@ -105,8 +105,10 @@ class PolicyNode(ActorNode):
         self.policy: QMapPolicy | None = None  # await_weights: none until the first weights come
         if p["checkpoint"] or not p["await_weights"]:
             self.policy = self.load(p["checkpoint"])
+            self.diagnostics.set("weights_step", self.policy.meta.get("step"))
         else:
             self.get_logger().info("no checkpoint: acting once weights come on policy/weights_data")
+            self.diagnostics.set("weights_step", "none yet")
         try:
             self.mask = checkpoint_mask(p["mask"], self.policy.meta if self.policy is not None else None)
         except ValueError as err:  # a checkpoint's meta that names no mask
@@ -173,13 +175,15 @@ class PolicyNode(ActorNode):
         refused = check_weights_path(msg.data, self.weights_dir)
         if refused:
             self.get_logger().error(f"kept the current weights: {refused}")
+            self.diagnostics.refuse("weights_path", refused)
             return
         try:
             self.policy = self.load(msg.data, "a path on policy/weights")
         except ParameterError as err:
             self.get_logger().error(f"kept the current weights: {err}")
+            self.diagnostics.refuse("weights_path", str(err))
             return
-        self.get_logger().info(f"loaded weights of step {self.policy.meta.get('step')} from {msg.data}")
+        self.loaded(msg.data)
 
     def on_weights_data(self, msg: Weights) -> None:
         """A chunk of weights sent over DDS: loaded once its content is whole and checks out."""
@@ -193,12 +197,18 @@ class PolicyNode(ActorNode):
         except Exception as err:  # a peer's message, whatever it holds, must not end the node
             self.refuse_weights(getattr(err, "kind", "load"), f"{source}: {str(err)[:300]}")
             return
-        self.get_logger().info(f"loaded weights of step {self.policy.meta.get('step')} from {source}")
+        self.loaded(source)
+
+    def loaded(self, source: str) -> None:
+        step = self.policy.meta.get("step")
+        self.get_logger().info(f"loaded weights of step {step} from {source}")
+        self.diagnostics.set("weights_step", step)
 
     def refuse_weights(self, kind: str, reason: str) -> None:
         """Count a refused weights message (or a dropped partial content) and log it, rate-limited."""
         self.weights_refused[kind] += 1
         self.last_refusal = reason
+        self.diagnostics.refuse(f"weights_{kind}", reason)
         line = f"kept the current weights: {reason} [{self.weights_refused.total()} refused]"
         self.get_logger().error(line, throttle_duration_sec=REFUSAL_LOG_S)
 

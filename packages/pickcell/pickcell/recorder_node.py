@@ -32,6 +32,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 
 from pickcell import runtime
+from pickcell.diagnostics import Diagnostics
 from pickcell.params import Param, ParameterError, declare_all
 from pickcell.qos import LATCHED, RESULTS_LIVE
 from pickcell_core.data.bags import BagWriter, pickcell_typestore, unused_path
@@ -60,6 +61,7 @@ class RecorderNode(Node):
     def __init__(self) -> None:
         super().__init__("recorder")
         p = declare_all(self, PARAMS)
+        self.diagnostics = Diagnostics(self)
         if not p["output_dir"]:
             raise ParameterError("parameter 'output_dir' of node 'recorder' is empty: say where to write the bags")
         self.output_dir = Path(p["output_dir"])
@@ -114,6 +116,7 @@ class RecorderNode(Node):
             return  # a latched topic's history from before this episode (or this recorder) began
         if self.bag is not None:
             self.write(topic, now_ns, raw)
+            self.diagnostics.count("messages")
         else:  # between episodes: keep the last moments, the next episode may claim them
             self.pending = [m for m in self.pending if m[1] > now_ns - PENDING_NS] + [(topic, now_ns, raw, info["source_timestamp"])]
 
@@ -134,6 +137,7 @@ class RecorderNode(Node):
             if path != wanted:  # an executor started again counts from 1; or a second recorder on this folder
                 self.get_logger().warning(f"{wanted} exists: recording episode {msg.episode} into {path.name}")
             self.bag, self.bag_episode, self.ended = BagWriter(path, self.typestore), msg.episode, False
+            self.diagnostics.set("bag", path.name)
             self.bag_started_ns = info["source_timestamp"]
             started_ns = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec  # (rclpy's Time raises for a negative one)
             claimed = [(topic, stamp_ns, raw) for topic, stamp_ns, raw, sent_ns in self.pending if sent_ns >= self.bag_started_ns]

@@ -18,6 +18,7 @@ from rclpy.node import Node
 
 from pickcell import runtime
 from pickcell.conversions import OUTCOME_NAMES, image_array
+from pickcell.diagnostics import Diagnostics
 from pickcell.params import Param, declare_all
 from pickcell.qos import REQUESTS
 from pickcell_core.learning.style import shaped_reward, style_reward
@@ -40,6 +41,7 @@ class RewardNode(Node):
     def __init__(self) -> None:
         super().__init__("reward")
         p = declare_all(self, PARAMS)
+        self.diagnostics = Diagnostics(self)
         self.lambda1, self.lambda2, self.use_discriminator = p["lambda1"], p["lambda2"], p["use_discriminator"]
         self.add_on_set_parameters_callback(self.on_set_parameters)
         # the discriminator's answer comes in on its own callback group while a request waits
@@ -60,9 +62,11 @@ class RewardNode(Node):
         reason = refusal(request)
         if reason:
             self.get_logger().warning(f"refused a reward request: {reason}")
+            self.diagnostics.refuse("request", reason)
             response.success, response.message = False, reason
             return response
         response.success = True
+        self.diagnostics.count("requests")
         response.task_reward = task_reward(request.result.outcome == PickResult.SUCCESS, request.result.accuracy_error_m)
         response.style_reward = self.style(request) if self.use_discriminator else 0.0
         response.total_reward = shaped_reward(response.task_reward, response.style_reward, self.lambda1, self.lambda2)
@@ -72,6 +76,7 @@ class RewardNode(Node):
         """The style term of (s, s') from the discriminator; 0 (and a warning) without one."""
         if not self.disc_client.wait_for_service(timeout_sec=DISCRIMINATOR_WAIT_S):
             self.get_logger().warning("no discriminator service: style term 0")
+            self.diagnostics.fail("no discriminator service: style term 0")
             return 0.0
         answer = self.disc_client.call(ScoreTransitions.Request(states=[request.state], next_states=[request.next_state]))
         if len(answer.scores) != 1:

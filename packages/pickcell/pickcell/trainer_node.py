@@ -74,6 +74,7 @@ from pickcell.conversions import (
     image_msg,
     received_image,
 )
+from pickcell.diagnostics import Diagnostics
 from pickcell.params import Param, ParameterError, declare_all
 from pickcell.qos import LATCHED, LATCHED_LAST, RESULTS_TAKEN
 from pickcell.senders import Publishers, SenderExecutor, only_from, participant, sender_subscription
@@ -238,6 +239,7 @@ class TrainerNode(Node):
     def __init__(self) -> None:
         super().__init__("trainer")
         p = self.p = declare_all(self, PARAMS)
+        self.diagnostics = Diagnostics(self)
         self.out_dir = Path(p["out_dir"])
         seed_everything(p["seed"])
         set_threads(p["torch_threads"])
@@ -329,6 +331,7 @@ class TrainerNode(Node):
 
     def refuse(self, topic: str, sender: str, refusal: Refusal) -> None:
         """Count a refused message; log it (one line per sender and field every few seconds)."""
+        self.diagnostics.refuse(refusal.field, f"{topic} from {sender}: {refusal.reason}")
         if self.refusals.note(sender, f"{topic} {refusal.field}", time.monotonic()):
             n = self.refusals.counts[(sender, f"{topic} {refusal.field}")]
             self.get_logger().warning(f"refused {topic} from {sender}: {refusal.reason} [{n} of this kind, {self.refusals.total()} in all]")
@@ -445,6 +448,7 @@ class TrainerNode(Node):
             return
         why = f"its executor's failure rule is {theirs}, this run's is {rule}"
         self.get_logger().error(f"{cell.ns}: {why}: start its cells with `pickcell cells --failure {rule}`")
+        self.diagnostics.fail(f"{cell.ns}: {why}")
         self.drop_cell(c, why)
 
     # --- episodes
@@ -625,6 +629,7 @@ class TrainerNode(Node):
             return
         self.wrong_cameras.add(c)
         why = f"its camera sends {msg.height}x{msg.width} px images, this run learns on {size} px"
+        self.diagnostics.fail(f"{self.cells[c].ns}: {why}")
         if c >= self.p["cells"]:
             self.get_logger().error(f"{self.cells[c].ns}: {why}: start its cells with `pickcell cells --obs-size {size}`")
             self.drop_cell(c, why)
@@ -719,6 +724,8 @@ class TrainerNode(Node):
             self.run.start_episode(t.obs, c)
             cell.picked = cell.learned = 0
         self.run.step(t.pixel, t.reward, t.next_obs, t.terminated, t.truncated, t.outcome, c)
+        self.diagnostics.count("transitions")
+        self.diagnostics.set("step", self.learner.step)
         self.bar.update()
         cell.picked += t.outcome == "success"
         cell.learned += 1

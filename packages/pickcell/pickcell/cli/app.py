@@ -232,6 +232,37 @@ def discovery_server(
     os.execve(exe, [str(exe), "-i", str(server_id), "-l", address, "-p", str(port)], env)
 
 
+@app.command()
+def status(
+    domain_id: DomainId = None,
+    discovery: Discovery = "localhost",
+    listen_s: Annotated[
+        float, typer.Option(min=1.0, max=60.0, help="How long to listen, s (each node reports once a second; DDS matches in a few).")
+    ] = 6.0,
+    as_json: Annotated[bool, typer.Option("--json", help="One JSON object per node instead of the table.")] = False,
+) -> None:
+    """The health of a running graph, node by node, from /diagnostics: level (OK, WARN: a
+    refusal in the last 10 s, ERROR), message, rates, refusals. Exit 1 unless some node
+    reports and every one that does is OK."""
+    import os
+
+    from pickcell.graph.status import healthy, read_health
+
+    if domain_id is None and not os.environ.get("ROS_DOMAIN_ID", "").isdigit():
+        typer.echo("error: which graph? give --domain-id (or ROS_DOMAIN_ID): the domain its command printed", err=True)
+        raise typer.Exit(2)
+    domain = domain_id if domain_id is not None else int(os.environ["ROS_DOMAIN_ID"])
+    nodes = read_health(domain, discovery, listen_s)
+    for n in nodes:
+        if as_json:
+            typer.echo(json.dumps({"node": n.name, "level": n.level_name, "message": n.message, "values": n.values}))
+        else:
+            typer.echo(f"{n.name:<28} {n.level_name:<14} {n.message[:70]:<70} {n.summary()}")
+    if not nodes:
+        typer.echo(f"no node on ROS domain {domain} (discovery {discovery})", err=True)
+    raise typer.Exit(0 if healthy(nodes) else 1)
+
+
 bag_app = typer.Typer(no_args_is_help=True, help="Episode bags: repair what a killed recorder left.")
 app.add_typer(bag_app, name="bag")
 
