@@ -48,7 +48,7 @@ VARIANTS: dict[str, tuple[str, str, int, dict]] = {
     "dql_cpu_mask": ("dql", "cpu", 0, {"mask": "workspace"}),
     # side+top mode (the paper leaves it out of RL; its expert's episodes are side+top ones)
     "bco_cpu_mask_side_top": ("bco", "cpu", 5, {"mask": "workspace", "mode": "side_top"}),
-    "dql_cpu_mask_side_top": ("dql", "cpu", 0, {"mask": "workspace", "mode": "side_top"}),
+    "bco_cpu_side_top": ("bco", "cpu", 5, {"mode": "side_top"}),
 }
 
 
