@@ -15,7 +15,9 @@ episode events sent before its start (by their DDS source time, wall clock whate
 stamps' clock) are the topic's history. Pick results are latched for an episode's worth
 (``qos.RESULTS``), so that results sent before the executor matched this recorder's reader
 still reach it; what a history holds from before the open bag's episode started (or before
-the recorder started) is not recorded. Under use_sim_time a bag's
+the recorder started) is not recorded. An ended episode's bag closes close_delay_s after its
+end once it holds every pick result the end counts (its attempts), or RESULTS_WAIT_S later
+without them (history comes late to a reader that joined late, on a loaded machine). Under use_sim_time a bag's
 message times are the cell's simulated clock (as `ros2 bag record --use-sim-time`).
 What a killed recorder left is rebuilt by pickcell_core.data.bags.repair_bags (`pickcell bag
 repair`, and a supervisor before it starts the recorder again).
@@ -53,6 +55,7 @@ SUBSCRIPTION_DEPTH = 1000  # a burst of an attempt's messages (physics outruns r
 # starved of CPU loses none of a burst (at 1000 one was lost under load)
 STATE_TOPIC_DEPTH = 10_000
 DRAIN_S = 1.0  # on SIGINT/SIGTERM, what already reached the recorder is written first, for at most this long
+RESULTS_WAIT_S = 10.0  # an ended episode's bag waits at most this much longer for the results its end counts
 
 
 class RecorderNode(Node):
@@ -68,6 +71,9 @@ class RecorderNode(Node):
         self.output_dir.mkdir(parents=True, exist_ok=True)
         self.close_delay_s = p["close_delay_s"]
         self.topics = [self.resolve_topic_name(t) for t in p["topics"]]
+        self.results_topic = self.resolve_topic_name("pick_result")
+        self.bag_results = self.expected_results = 0  # pick results in the open bag; how many its end counts
+        self.close_by_s = 0.0  # (monotonic) an ended episode's bag closes by then, results or not
         self.typestore = pickcell_typestore([Path(get_package_share_directory("pickcell_interfaces")) / "msg"])
         self.bag: BagWriter | None = None
         self.close_timer = None
@@ -124,6 +130,7 @@ class RecorderNode(Node):
         """One message into the open bag, with its topic's type and publishers' QoS."""
         msgtype, qos = self.subscribed[topic]
         self.bag.write(topic, msgtype, stamp_ns, raw, qos)
+        self.bag_results += topic == self.results_topic
 
     def on_episode(self, msg: EpisodeEvent, info: dict) -> None:
         if info["source_timestamp"] < self.started_ns:
@@ -137,6 +144,7 @@ class RecorderNode(Node):
             if path != wanted:  # an executor started again counts from 1; or a second recorder on this folder
                 self.get_logger().warning(f"{wanted} exists: recording episode {msg.episode} into {path.name}")
             self.bag, self.bag_episode, self.ended = BagWriter(path, self.typestore), msg.episode, False
+            self.bag_results = 0
             self.diagnostics.set("bag", path.name)
             self.bag_started_ns = info["source_timestamp"]
             started_ns = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec  # (rclpy's Time raises for a negative one)
@@ -150,19 +158,26 @@ class RecorderNode(Node):
             self.pending = []
             self.get_logger().info(f"episode {msg.episode} (seed {msg.seed}, {msg.mode}) -> {path}")
         elif msg.event == EpisodeEvent.ENDED:
-            self.episode_ended(msg.episode)
+            self.episode_ended(msg.episode, msg.attempts)
 
     def on_pick_result(self, msg: PickResult) -> None:
         """An episode's last result ends it too: its end event can be lost (an executor
         killed before the event's delivery was repaired)."""
         if msg.done:
-            self.episode_ended(msg.episode)
+            self.episode_ended(msg.episode, msg.step + 1)
 
-    def episode_ended(self, episode: int) -> None:
-        """Close the open bag after close_delay_s, if it is that episode's (once)."""
+    def episode_ended(self, episode: int, results: int) -> None:
+        """Close the open bag, if it is that episode's (once), after close_delay_s once it holds
+        ``results`` pick results (if it records them), or RESULTS_WAIT_S later."""
         if self.bag is not None and episode == self.bag_episode and not self.ended:
             self.ended = True
-            self.close_timer = runtime.steady_timer(self, self.close_delay_s, self.close_bag)
+            self.expected_results = results if self.results_topic in self.topics else 0
+            self.close_by_s = time.monotonic() + self.close_delay_s + RESULTS_WAIT_S
+            self.close_timer = runtime.steady_timer(self, max(self.close_delay_s, 0.05), self.close_when_complete)
+
+    def close_when_complete(self) -> None:
+        if self.bag_results >= self.expected_results or time.monotonic() >= self.close_by_s:
+            self.close_bag()
 
     def close_bag(self) -> None:
         """Finish the bag in progress, if any (marked incomplete if its episode did not end)."""
