@@ -1,15 +1,12 @@
-"""Weights over DDS without a graph: a checkpoint as chunked Weights messages and back, and
-what the receiver refuses (pickcell.weights): malformed chunks and metadata before any byte
-is kept, partial contents past their age or the budget, floods of fakes, unsigned or
-forged contents under a key."""
+"""Weights over DDS without a graph (pickcell.weights): a checkpoint as chunked, stamped and
+signed Weights messages that the receiver puts back together, and the ``weights_key``
+parameter. What the receiver refuses is the core's: tests/unit/core/test_weights_transfer.py."""
 
 from __future__ import annotations
 
-import hashlib
-import json
-import os
 import subprocess
 import sys
+from dataclasses import fields
 from pathlib import Path
 
 import pytest
@@ -18,8 +15,9 @@ from builtin_interfaces.msg import Time
 
 from pickcell import weights
 from pickcell.params import ParameterError
-from pickcell_core.learning import checkpoint, policy
-from pickcell_core.learning.qmap import QMapNet, tensor_shapes
+from pickcell_core.learning import checkpoint
+from pickcell_core.learning import weights_transfer as transfer
+from pickcell_core.learning.qmap import QMapNet
 
 KEY = b"0123456789abcdef-shared"
 
@@ -32,250 +30,37 @@ def saved(tmp_path):
     return checkpoint.save(tmp_path / "actor", {f"qnet.{k}": v for k, v in net.state_dict().items()}, meta)
 
 
-@pytest.fixture
-def other(tmp_path):
-    """Another actor checkpoint (other initial weights): another content, another hash."""
-    net = QMapNet(0.25)
-    meta = {"algorithm": "dql", "step": 7, "network": net.shape(), "critic": "double_dqn", "obs_size": 64}
-    return checkpoint.save(tmp_path / "other", {f"qnet.{k}": v for k, v in net.state_dict().items()}, meta)
+def test_a_message_carries_every_field_of_a_chunk():
+    assert {f.name for f in fields(transfer.Chunk)} | {"header"} == set(weights.Weights.get_fields_and_field_types())
 
 
-@pytest.fixture
-def chunked(monkeypatch):
-    """Chunks of 256 kB: the checkpoint goes in 10."""
-    monkeypatch.setattr(weights, "CHUNK_BYTES", 2**18)
-
-
-FAKE_META = json.dumps({"algorithm": "dql", "step": 7, "network": {"network": "resnet43_8s", "width": 0.25, "in_channels": 3}})
-
-
-def _fake(i: int, chunk: int = 5, chunks: int = 10) -> weights.Weights:
-    """One chunk of a content that never completes: a flood's message."""
-    sha = hashlib.sha256(f"fake {i}".encode()).hexdigest()
-    return weights.Weights(step=7, sha256=sha, chunk=chunk, chunks=chunks, meta_json=FAKE_META, data=bytes(weights.CHUNK_BYTES))
-
-
-def test_chunks_in_any_order_give_back_the_checkpoint(saved, chunked):
-    messages = weights.weights_messages(saved, 7, Time())
-    assert len(messages) == 10 and {m.chunks for m in messages} == {10} and len({m.sha256 for m in messages}) == 1
-    receiver = weights.WeightsAssembler()
+def test_signed_messages_in_any_order_give_back_the_checkpoint(saved, monkeypatch):
+    monkeypatch.setattr(transfer, "CHUNK_BYTES", 2**18)  # chunks of 256 kB: the checkpoint goes in 10
+    messages = weights.weights_messages(saved, 7, Time(sec=12), KEY)
+    assert len(messages) == 10 and {m.header.stamp.sec for m in messages} == {12} and {m.chunks for m in messages} == {10}
+    assert [m.chunk for m in messages] == list(range(10)) and {m.hmac_sha256 for m in messages} == {
+        weights.signature(KEY, messages[0].sha256)
+    }
+    receiver = weights.WeightsAssembler(key=KEY)
     for m in reversed(messages[1:]):
         assert receiver.add(m, 0.0) is None
     data, meta_json, step = receiver.add(messages[0], 0.0)
-    tensors, meta = checkpoint.load_bytes(data, meta_json, "test")
+    tensors, _ = checkpoint.load_bytes(data, meta_json, "test")
     original, _ = checkpoint.load(saved)
-    assert step == 7 and meta["step"] == 7 and set(tensors) == set(original) == {f"qnet.{k}" for k in tensor_shapes(0.25)}
-    assert all(torch.equal(tensors[k], original[k]) for k in original)
-    assert not receiver.parts  # nothing left over
-
-
-def test_a_truncated_altered_or_malformed_content_is_refused(saved, chunked):
-    receiver = weights.WeightsAssembler()
-    cut = weights.weights_messages(saved, 7, Time())
-    cut[-1].data = bytes(cut[-1].data)[:-100]  # truncated on the way
-    for m in cut[:-1]:
-        assert receiver.add(m, 0.0) is None
-    with pytest.raises(weights.RefusedError, match="does not match its hash"):
-        receiver.add(cut[-1], 0.0)
-    altered = weights.weights_messages(saved, 7, Time())
-    for m in altered:
-        m.sha256 = "0" * 64  # a hash that is not the content's
-    with pytest.raises(weights.RefusedError, match="does not match its hash"):
-        for m in altered:
-            receiver.add(m, 0.0)
-    for field, value, reason in (
-        ("sha256", "xyz", "64 lowercase hex"),
-        ("chunks", 0, "chunks must lie"),
-        ("chunk", 10, "chunks must lie"),
-        ("data", b"short", "not 262144"),
-        ("hmac_sha256", "zz", "64 lowercase hex"),
-    ):
-        msg = weights.weights_messages(saved, 7, Time())[0]
-        setattr(msg, field, value)
-        with pytest.raises(weights.RefusedError, match=reason):
-            receiver.add(msg, 0.0)
-    first, second = weights.weights_messages(saved, 7, Time())[:2]
-    receiver.add(first, 0.0)
-    second.meta_json = second.meta_json.replace('"step": 7', '"step": 8')
-    with pytest.raises(weights.RefusedError, match="differs from the content's first chunk"):
-        receiver.add(second, 0.0)
-
-
-def _meta(**changes) -> str:
-    meta = {"algorithm": "dql", "step": 7, "network": QMapNet(0.25).shape(), "critic": "double_dqn", "obs_size": 64}
-    for key, value in changes.items():
-        if key.startswith("network_"):
-            meta["network"][key.removeprefix("network_")] = value
-        elif value is ...:
-            del meta[key]
-        else:
-            meta[key] = value
-    return json.dumps(meta)
-
-
-@pytest.mark.parametrize(
-    ("meta_json", "reason"),
-    [
-        (_meta(obs_size=None), "obs_size None is not an integer"),
-        (_meta(obs_size="160"), "obs_size 160 is not an integer"),
-        (_meta(obs_size=10**9), "outside the cameras' 16..1024 px"),
-        (_meta(step=None), "step None is not an integer"),
-        (_meta(step=-1), "step -1"),
-        (_meta(step=8), "step 8, the message's is 7"),
-        (_meta(algorithm=None), "algorithm 'None' is none of"),
-        (_meta(network=...), "network is not a resnet43_8s"),
-        (_meta(network_width=None), "width None is not a number"),
-        (_meta(network_width=True), "width True is not a number"),
-        (_meta(network_width=1e308), "outside the trainers' 0.15..4.0"),
-        (_meta(network_width=float("nan")), "outside the trainers'"),
-        (_meta(network_width=4.0), r"a width-4.0 network \(599.5 MB\), its content is at most 2.5 MB"),
-        (_meta(network_in_channels=10**6), "in_channels 1000000 is not 3"),
-        ("[]", "not a JSON object"),
-        ("{", "not JSON"),
-        ("[" * 50_000, "not JSON"),
-        ("9" * 5000, "not JSON"),
-        (" " * (weights.META_MAX_CHARS + 1), "characters"),
-    ],
-)
-def test_metadata_is_checked_on_the_first_chunk_before_any_byte_is_kept(saved, chunked, meta_json, reason):
-    receiver = weights.WeightsAssembler()
-    for m in weights.weights_messages(saved, 7, Time())[3:5]:  # whichever chunk comes first
-        m.meta_json = meta_json
-        with pytest.raises(weights.RefusedError, match=reason) as refused:
-            receiver.add(m, 0.0)
-        assert refused.value.kind == "metadata"
-        assert not receiver.parts and receiver.kept_bytes() == 0
-
-
-def test_chunk_0_header_must_list_the_metadata_network_and_size(saved, chunked):
-    receiver = weights.WeightsAssembler()
-    messages = weights.weights_messages(saved, 7, Time())
-    for m in messages:
-        m.meta_json = _meta(network_width=0.24)  # about the same bytes, other shapes
-        m.sha256 = weights.digest(b"".join(bytes(x.data) for x in messages), m.meta_json)
-    assert receiver.add(messages[1], 0.0) is None
-    with pytest.raises(weights.RefusedError, match=r"tensor qnet\.\S+ is F32 \[\d+.*the network's is F32") as refused:
-        receiver.add(messages[0], 0.0)
-    assert refused.value.kind == "metadata" and not receiver.parts  # the content's kept chunk goes too
-    garbage = weights.weights_messages(saved, 7, Time())[0]
-    garbage.data = os.urandom(weights.CHUNK_BYTES)
-    with pytest.raises(weights.RefusedError, match="no safetensors header"):
-        receiver.add(garbage, 0.0)
-
-
-def test_partial_contents_expire(saved, chunked):
-    dropped: list[tuple[str, str]] = []
-    receiver = weights.WeightsAssembler(expiry_s=30.0, on_drop=lambda kind, reason: dropped.append((kind, reason)))
-    messages = weights.weights_messages(saved, 7, Time())
-    receiver.add(messages[0], 100.0)
-    receiver.add(messages[1], 120.0)
-    receiver.expire(149.0)
-    assert len(receiver.parts) == 1  # its last chunk is 29 s old
-    receiver.add(messages[1], 149.5)  # a repeat is no progress
-    receiver.expire(150.5)
-    assert not receiver.parts and receiver.kept_bytes() == 0
-    assert dropped == [("expired", dropped[0][1])] and "2 of 10 chunks" in dropped[0][1] and "no new chunk for 30 s" in dropped[0][1]
-
-
-def test_a_content_over_the_budget_is_refused_on_its_first_chunk(saved, chunked):
-    receiver = weights.WeightsAssembler(budget_bytes=8 * weights.CHUNK_BYTES)
-    with pytest.raises(weights.RefusedError, match="exceeds the weights budget") as refused:
-        receiver.add(weights.weights_messages(saved, 7, Time())[4], 0.0)
-    assert refused.value.kind == "budget" and not receiver.parts
-
-
-def test_a_flood_of_partial_fakes_stays_within_the_budget_and_a_genuine_content_completes(saved, chunked):
-    budget = 16 * weights.CHUNK_BYTES
-    dropped: list[str] = []
-    receiver = weights.WeightsAssembler(budget_bytes=budget, on_drop=lambda kind, reason: dropped.append(kind))
-    fakes = iter(range(10**6))
-    for i in range(100):  # the budget full of fakes before the genuine content starts
-        receiver.add(_fake(next(fakes)), i / 1000)
-        assert receiver.kept_bytes() <= budget and len(receiver.parts) <= weights.CONTENTS_KEPT
-    whole = None
-    for t, genuine in enumerate(weights.weights_messages(saved, 7, Time())):
-        for f in range(8):  # 8 fakes between two chunks of the genuine content (half the budget)
-            try:
-                receiver.add(_fake(next(fakes), chunk=1 + t % 8), t + 0.1 + f / 1000)
-            except weights.RefusedError as err:
-                assert err.kind == "budget"  # a fake with fewer chunks than the genuine content
-            assert receiver.kept_bytes() <= budget
-        whole = receiver.add(genuine, t + 1.0)
-    assert whole is not None and whole[2] == 7
-    assert dropped and set(dropped) == {"budget"}
-
-
-def test_with_a_key_a_flood_of_forged_chunks_is_refused_on_arrival(saved, chunked):
-    receiver = weights.WeightsAssembler(budget_bytes=16 * weights.CHUNK_BYTES, key=KEY)
-    fakes, whole = iter(range(10**6)), None
-    for t, genuine in enumerate(weights.weights_messages(saved, 7, Time(), KEY)):
-        for f in range(100):
-            fake = _fake(next(fakes), chunk=1 + t % 8)
-            fake.hmac_sha256 = weights.signature(b"a guessed key, 16 bytes", fake.sha256)
-            with pytest.raises(weights.RefusedError, match="not signed with this node's key"):
-                receiver.add(fake, t + f / 1000)
-        whole = receiver.add(genuine, t + 0.5)
-        assert receiver.kept_bytes() <= (t + 1) * weights.CHUNK_BYTES + 2**10  # the genuine content's chunks only
-    assert whole is not None and whole[2] == 7
-
-
-def test_many_tiny_fakes_are_bounded_in_number(saved, chunked):
-    receiver = weights.WeightsAssembler()
-    for i in range(1000):
-        fake = _fake(i, chunk=9)
-        fake.data = b"x"
-        receiver.add(fake, i / 1000)
-    assert len(receiver.parts) == weights.CONTENTS_KEPT and receiver.kept_bytes() < weights.CONTENTS_KEPT * 2**10
-    assert receiver.add(weights.weights_messages(saved, 7, Time())[0], 1.0) is None  # a new content still starts
-
-
-def test_with_a_key_only_contents_signed_with_it_load(saved, other, chunked):
-    receiver = weights.WeightsAssembler(key=KEY)
-    signed = weights.weights_messages(saved, 7, Time(), KEY)
-    assert {len(m.hmac_sha256) for m in signed} == {64}
-    for m in signed[:-1]:
-        assert receiver.add(m, 0.0) is None
-    assert receiver.add(signed[-1], 0.0)[2] == 7
+    assert step == 7 and set(tensors) == set(original) and all(torch.equal(tensors[k], original[k]) for k in original)
     with pytest.raises(weights.RefusedError, match="not signed") as refused:
         receiver.add(weights.weights_messages(saved, 7, Time())[0], 0.0)
-    assert refused.value.kind == "unsigned" and not receiver.parts  # refused before its bytes are kept
-    for forged in (weights.weights_messages(other, 7, Time(), b"another key, 16+ bytes"), weights.weights_messages(other, 7, Time())):
-        for m in forged:  # a valid SHA-256, signed with another key or with a signature copied from a genuine content
-            m.hmac_sha256 = m.hmac_sha256 or signed[0].hmac_sha256
-            with pytest.raises(weights.RefusedError, match="not signed with this node's key") as refused:
-                receiver.add(m, 0.0)
-            assert refused.value.kind == "signature" and not receiver.parts
-    assert weights.WeightsAssembler().add(weights.weights_messages(saved, 7, Time(), KEY)[0], 0.0) is None  # no key: signed is fine
+    assert refused.value.kind == "unsigned"
 
 
-def test_key_files(tmp_path):
+def test_the_key_parameter(tmp_path):
     key = tmp_path / "key"
-    with pytest.raises(ValueError, match="does not exist"):
-        weights.read_key(key)
-    key.write_text("\n")
-    key.chmod(0o600)
-    with pytest.raises(ValueError, match="is empty"):
-        weights.read_key(key)
-    key.write_text("short\n")
-    with pytest.raises(ValueError, match="holds 5 bytes"):
-        weights.read_key(key)
     key.write_bytes(KEY + b"\n")
-    assert weights.read_key(key) == KEY
+    key.chmod(0o600)
+    assert weights.key_param("") is None and weights.key_param(str(key)) == KEY
     key.chmod(0o644)
-    with pytest.raises(ValueError, match="readable by every user"):
-        weights.read_key(key)
-    with pytest.raises(ValueError, match="is not a file"):
-        weights.read_key(tmp_path)
-    assert weights.key_param("") is None
     with pytest.raises(ParameterError, match=r"parameter .weights_key.: weights key file .* readable by every user"):
         weights.key_param(str(key))
-
-
-@pytest.mark.parametrize("width", [0.15, 0.25, 0.33, 1.0, 1.37])
-def test_tensor_shapes_are_the_networks(width):
-    net = QMapNet(width)
-    assert tensor_shapes(width) == {k: tuple(v.shape) for k, v in net.state_dict().items()}
-    assert policy.network_bytes(width) == 4 * sum(p.numel() for p in net.parameters())
 
 
 @pytest.mark.parametrize("command", [["train", "dql", "--weights-transport", "data"], ["cells"]])
