@@ -26,6 +26,7 @@ from pickcell_core.learning.evaluate import EVAL_FIRST_SEED, evaluate
 from pickcell_core.learning.mask import mask_of
 from pickcell_core.learning.replay import ReplayBuffer
 from pickcell_core.learning.runlog import RunLog
+from pickcell_core.learning.seed_queue import SeedQueue
 from pickcell_core.sim.cell import PickingCell
 from pickcell_core.task import DEFAULT_FAILURE
 
@@ -235,13 +236,13 @@ def train_rl(
     cell = PickingCell(obs_size)
 
     def meta() -> dict:
-        seeds = list(range(first_seed, first_seed + run.episodes + 1))
-        return {"obs_size": obs_size, "mode": mode, "failure": failure, "mask": mask, "seeds_used": seeds}
+        return {"obs_size": obs_size, "mode": mode, "failure": failure, "mask": mask, "seeds_used": seeds.used()}
 
     run = RLRun(learner, out_dir, checkpoint_every, obs_size, meta, keep_checkpoints)
+    seeds = SeedQueue(first_seed, run.episodes)
 
     def start_episode() -> None:
-        cell.reset(first_seed + run.episodes, mode, failure=failure)
+        cell.reset(seeds.next(), mode, failure=failure)
         run.start_episode(cell.frame.rgb)
 
     try:
@@ -251,7 +252,7 @@ def train_rl(
                 attempt = cell.pick(learner.act(cell.frame.rgb, mask=mask_of(mask, cell.frame.depth_m)))
                 run.step(attempt.pixel, attempt.reward, cell.frame.rgb, cell.terminated, cell.truncated, attempt.result.outcome.value)
                 if cell.done:
-                    run.end_episode(cell.episode.picked, first_seed + run.episodes)
+                    run.end_episode(cell.episode.picked, seeds.last)
                     bar.set_postfix(picked=cell.episode.picked)
                     start_episode()
                 if eval_every and learner.step % eval_every == 0:
