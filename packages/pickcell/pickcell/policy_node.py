@@ -126,8 +126,7 @@ class PolicyNode(ActorNode):
         self.create_subscription(String, "policy/weights", self.on_weights, LATCHED)
         budget_bytes = p["weights_budget_mb"] * 2**20
         self.assembler = WeightsAssembler(budget_bytes, p["weights_expiry_s"], key, on_drop=self.refuse_weights)
-        self.weights_refused: Counter[str] = Counter()  # refused weights_data messages and dropped partial contents, by kind
-        self.last_refusal, self.summarised = "", 0
+        self.last_refusal, self.summarised = "", 0  # the last weights refusal; the count the last summary said
         depth = min(MAX_CHUNKS, budget_bytes // CHUNK_BYTES + 1)
         self.create_subscription(Weights, "policy/weights_data", self.on_weights_data, weights_data_reader(depth))
         runtime.steady_timer(self, REFUSAL_LOG_S, self.on_weights_timer)
@@ -141,7 +140,7 @@ class PolicyNode(ActorNode):
 
     def fitting(self, policy: QMapPolicy, source: str) -> QMapPolicy:
         """``policy`` if it was trained on the camera's image size; else ParameterError."""
-        size = self.intrinsics.width_px if self.intrinsics is not None else None
+        size = self.camera.intrinsics.width_px if self.camera.intrinsics is not None else None
         if size is not None and policy.meta.get("obs_size", size) != size:  # (not an int, from a peer: no fit)
             raise ParameterError(f"checkpoint {source} was trained on {policy.meta['obs_size']} px frames, the camera's are {size} px")
         return policy
@@ -206,19 +205,26 @@ class PolicyNode(ActorNode):
 
     def refuse_weights(self, kind: str, reason: str) -> None:
         """Count a refused weights message (or a dropped partial content) and log it, rate-limited."""
-        self.weights_refused[kind] += 1
         self.last_refusal = reason
         self.diagnostics.refuse(f"weights_{kind}", reason)
-        line = f"kept the current weights: {reason} [{self.weights_refused.total()} refused]"
+        line = f"kept the current weights: {reason} [{self.weights_refused().total()} refused]"
         self.get_logger().error(line, throttle_duration_sec=REFUSAL_LOG_S)
+
+    def weights_refused(self) -> Counter[str]:
+        """Refused weights_data messages and dropped partial contents, by kind (as /diagnostics counts them)."""
+        counts = self.diagnostics.health.refused
+        return Counter(
+            {kind.removeprefix("weights_"): n for kind, n in counts.items() if kind.startswith("weights_") and kind != "weights_path"}
+        )
 
     def on_weights_timer(self) -> None:
         """Drop expired partial contents; log the refusal counts when they changed."""
         self.assembler.expire(time.monotonic())
-        total = self.weights_refused.total()
+        refused = self.weights_refused()
+        total = refused.total()
         if total != self.summarised:
             self.summarised = total
-            kinds = ", ".join(f"{kind} {n}" for kind, n in self.weights_refused.most_common())
+            kinds = ", ".join(f"{kind} {n}" for kind, n in refused.most_common())
             self.get_logger().warning(f"weights data: {total} refused so far ({kinds}); the last: {self.last_refusal}")
 
     def choose(self, stamp: tuple[int, int], parts: dict) -> tuple[int, int] | None:

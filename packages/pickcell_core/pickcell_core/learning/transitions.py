@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from pickcell_core.frames_kept import keep_newest
 from pickcell_core.refusals import Refusal
 from pickcell_core.sim import constants as C
 from pickcell_core.sim.primitives import Outcome
@@ -133,9 +134,7 @@ class CellTransitions:
     def add_frame(self, stamp: Stamp, rgb: np.ndarray) -> None:
         """A colour frame; only the newest ``frames_kept`` are kept."""
         self.frames[stamp] = rgb
-        if len(self.frames) > self.frames_kept:
-            for old in sorted(self.frames)[: len(self.frames) - self.frames_kept]:
-                del self.frames[old]
+        keep_newest(self.frames, self.frames_kept)
 
     def refusal(self, record: PickRecord, size_px: int) -> Refusal | None:
         """Why ``record`` cannot be the next result of its episode (None if it can: then
