@@ -55,7 +55,7 @@ lint: setup
 	$(BIN)/ruff check . && $(BIN)/ruff format --check .
 
 bench: setup
-	$(BIN)/python bench/bench_cell.py
+	$(BIN)/python bench/run_all.py
 
 clean:
 	rm -rf $(VENV) build install log runs
