@@ -4,3 +4,4 @@
   ros__parameters:
     camera_node: camera                     # frames and camera_info only from this node (in the cell's namespace, or /absolute; empty: any)
     executor_node: executor                 # episode events only from this node (in the cell's namespace, or /absolute; empty: any)
+    send_goals: true                        # false: only publish each pick on ~/pick (acting on a played bag: pickcell play)

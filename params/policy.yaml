@@ -17,3 +17,4 @@
     weights_expiry_s: 30.0                  # a weights_data content with no new chunk for this long is dropped
     camera_node: camera                     # frames and camera_info only from this node (in the cell's namespace, or /absolute; empty: any)
     executor_node: executor                 # episode events only from this node (in the cell's namespace, or /absolute; empty: any)
+    send_goals: true                        # false: only publish each pick on ~/pick (acting on a played bag: pickcell play)

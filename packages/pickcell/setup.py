@@ -34,6 +34,7 @@ setup(
             "trainer = pickcell.trainer_node:main",
             "reward = pickcell.reward_node:main",
             "recorder = pickcell.recorder_node:main",
+            "play = pickcell.play_node:main",
         ]
     },
 )

@@ -46,6 +46,7 @@ EXPECTED_TOPICS = {
     f"{NS}/joint_states": "sensor_msgs/msg/JointState",
     f"{NS}/pick_result": "pickcell_interfaces/msg/PickResult",
     f"{NS}/episode": "pickcell_interfaces/msg/EpisodeEvent",
+    f"{NS}/expert/pick": "pickcell_interfaces/msg/PickPoint",  # each pick the actor chose, stamped with its frame
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",  # every node's health, as diagnostic_updater's
 }
 EXPECTED_SERVICES = {

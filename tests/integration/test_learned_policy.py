@@ -25,7 +25,7 @@ from pickcell.conversions import image_array
 from pickcell.graph import processes
 from pickcell.qos import LATCHED, RESULTS, WEIGHTS_DATA
 from pickcell.weights import weights_messages
-from pickcell_core.data.bags import BagWriter, pickcell_typestore
+from pickcell_core.data.bags import BagWriter, pickcell_typestore, read_messages
 from pickcell_core.data.demos import COLOR_TOPIC, demonstrations, episode_bags, expert_observations, expert_pairs
 from pickcell_core.episode import run_episode
 from pickcell_core.learning import checkpoint
@@ -35,7 +35,7 @@ from pickcell_core.learning.mask import observation_mask
 from pickcell_core.learning.replay import ReplayBuffer
 from pickcell_core.learning.ursfo import URSfO, URSfOConfig
 from pickcell_core.sim.cell import PickingCell
-from pickcell_interfaces.msg import PickResult, Weights
+from pickcell_interfaces.msg import PickPoint, PickResult, Weights
 from pickcell_interfaces.srv import ResetScene
 
 from .conftest import BIN, check_parameter_sets, free_domain_id, spin_until
@@ -383,3 +383,51 @@ def test_bco_through_the_node_graph_two_cells_label_the_expert_frames_and_act_wi
     assert "loaded weights of step" in (tmp_path / "logs" / "cell_1_policy.log").read_text()
     for c in (0, 1):
         assert "mask: workspace (its parameter)" in (tmp_path / "logs" / f"cell_{c}_policy.log").read_text()
+
+
+def test_a_played_bag_makes_a_lone_policy_node_choose_the_pixels_it_chose_live(bc_checkpoint, tmp_path):
+    """`pickcell play` of a learned-policy episode bag -> a policy node with no executor and no
+    simulator running publishes (policy/pick), for every frame a pick was made on live, that
+    pick's pixel: the policy depends on the frames only, not on the simulator."""
+    seed = EVAL_FIRST_SEED + 11
+    up = ["up", "--policy", "learned", "--checkpoint", str(bc_checkpoint[0]), "--seed", str(seed), "--record", str(tmp_path / "bags")]
+    _run([*up, "--log-dir", str(tmp_path / "up")], 35)
+    (bag,) = (tmp_path / "bags").rglob("metadata.yaml")
+    store = pickcell_typestore([ROOT / "msgs_schema" / "pickcell_interfaces" / "msg"])
+    live = {
+        (m.frame_stamp.sec, m.frame_stamp.nanosec): (m.row, m.col) for _, _, m in read_messages(bag.parent, store, [f"{NS}/pick_result"])
+    }
+    assert len(live) >= 20
+    domain = free_domain_id() + 36
+    env = processes.isolated_env(domain)
+    args = ["--ros-args", "-r", f"__ns:={NS}", "-p", f"checkpoint:={bc_checkpoint[0]}"]
+    args += ["-p", "camera_node:=play", "-p", "executor_node:=play", "-p", "send_goals:=false"]
+    with open(tmp_path / "policy.log", "w") as log:
+        policy = subprocess.Popen([str(BIN / "policy"), *args], env=env, stdout=log, stderr=subprocess.STDOUT)
+    rclpy.init(args=None, domain_id=domain)
+    probe = Node("probe")
+    played: dict[tuple[int, int], tuple[int, int]] = {}
+    probe.create_subscription(
+        PickPoint, f"{NS}/policy/pick", lambda m: played.setdefault((m.header.stamp.sec, m.header.stamp.nanosec), (m.row, m.col)), 100
+    )
+    try:
+        spin_until(probe, lambda: probe.count_subscribers(f"{NS}/camera/color/image_raw") >= 1)
+        play = subprocess.Popen(
+            [str(BIN / "pickcell"), "play", str(bag.parent), "--domain-id", str(domain), "--pace", "consumer"],
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        spin_until(probe, lambda: play.poll() is not None, timeout_s=600)
+        out = play.stdout.read()
+        assert play.returncode == 0, out[-3000:]
+        spin_until(probe, lambda: live.keys() <= played.keys(), timeout_s=10)
+        assert {k: played[k] for k in live} == live, out[-2000:]
+        assert "0 frames unanswered" in out
+        assert policy.poll() is None, (tmp_path / "policy.log").read_text()[-3000:]
+    finally:
+        policy.terminate()
+        policy.wait(timeout=30)
+        probe.destroy_node()
+        rclpy.try_shutdown()

@@ -1,22 +1,14 @@
 """What every actor of the cell shares: frames in, one ``execute_pick`` goal per frame out.
 
-An actor collects the image parts it needs (and the parcel poses, if it needs them) of each new frame, all
-with one stamp; once a frame is complete while an episode runs, it asks ``choose`` for a pixel and sends
-one goal carrying that stamp, for the newest complete frame it has not acted on (which frame:
-``pickcell_core.actor_frames``; a frame whose goal the executor refused is not tried again, nor one that
-came while no episode ran, and with nothing left to act on the actor asks for a fresh one). The image size
-and intrinsics come from the camera's camera_info (latched): frames before it, or of another size, are
-dropped; which camera_info is taken, and when one is refused: ``pickcell_core.actor_camera`` (one that
-does not deserialise is dropped, not raised in the executor; refusals are logged at most every 5 s, with
-the count). Images of the wrong size or encoding, parcel poses that do not match their ids or are not
-finite, and anything stamped ahead of this node's clock are logged and dropped. Started (or restarted)
-during an episode and given no frame to act on, it asks the executor for one (``capture_frame``), and so
-picks up the episode where it stands. Frames and camera_info are taken only from the cell's camera node,
-episode events only from its executor (``camera_node``, ``executor_node``: by publisher GID, see
-``pickcell.senders``; a second graph or a stray process on the domain publishes on the same topics), and
-an end event only for the episode that runs, with attempts an episode can have; anything else is refused
-and logged at most every 5 s, with the count. An end event counts only from the process whose start event
-began the episode (a twin with the executor's name in another process is refused).
+For the newest complete frame (its parts: images, parcel poses; one stamp) not acted on while an episode
+runs (``pickcell_core.actor_frames``), ``choose`` gives a pixel: published on ``~/pick`` (PickPoint with
+the frame's stamp) and sent as a goal with that stamp (``send_goals`` false: only published, e.g. on a
+played bag). Size and intrinsics come from the camera's latched camera_info (``pickcell_core.actor_camera``);
+images of another size or encoding, bad poses, stamps ahead of this node's clock are logged and dropped.
+Started mid-episode with no frame to act on, it asks the executor for one (``capture_frame``). Frames and
+camera_info are taken only from the camera node, episode events only from the executor (``camera_node``,
+``executor_node``, by publisher GID: ``pickcell.senders``), an end only for the running episode, with
+attempts an episode can have, from the process that began it; the rest is refused, logged every 5 s at most.
 """
 
 from __future__ import annotations
@@ -30,6 +22,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import CameraInfo, Image
+from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
 from pickcell import runtime
@@ -44,13 +37,14 @@ from pickcell_core.actor_frames import ActorFrames
 from pickcell_core.episode_events import end_refusal
 from pickcell_core.sim.camera import Intrinsics
 from pickcell_interfaces.action import ExecutePick
-from pickcell_interfaces.msg import EpisodeEvent, ParcelPoses
+from pickcell_interfaces.msg import EpisodeEvent, ParcelPoses, PickPoint
 
 FRESH_FRAME_AFTER_S = 1.0  # an episode without a frame to act on this long: ask for one (at most this often)
 LOG_EVERY_S = 5.0  # a refusal that can come at any rate is logged at most this often
 ACTOR_PARAMS = (
     Param("camera_node", "camera", "Node whose frames and camera_info are taken (in this node's namespace, or /absolute; empty: any)"),
     Param("executor_node", "executor", "Node whose episode events are taken (in this node's namespace, or /absolute; empty: any)"),
+    Param("send_goals", True, "Send each pick to the executor (false: only publish it on ~/pick, e.g. acting on a played bag)"),
 )
 IMAGE_INPUTS = {
     "rgb": ("camera/color/image_raw", "rgb8"),
@@ -87,6 +81,8 @@ class ActorNode(Node):
         for part in parts:
             self.take_part(part)
         self.pick_client = ActionClient(self, ExecutePick, "execute_pick")
+        self.pick_pub = self.create_publisher(PickPoint, "~/pick", 10)
+        self.frame_id = ""  # the colour images' (the camera's optical frame): the picks' frame
         self.capture_client = self.create_client(Trigger, "capture_frame")
         self.in_flight = 0  # goals on their way or running
         self.last_progress_s = 0.0  # when the episode began, a goal ended or a frame was asked for (monotonic)
@@ -174,7 +170,7 @@ class ActorNode(Node):
             self.diagnostics.refuse("image", f"{part}: {err}")
             return
         self.diagnostics.count(f"{part}_images")
-        self.camera.seen = True
+        self.camera.seen, self.frame_id = True, msg.header.frame_id  # (every image of the camera has its optical frame)
         self.add_part(msg.header.stamp, part, array)
 
     def on_poses(self, msg: ParcelPoses) -> None:
@@ -221,12 +217,16 @@ class ActorNode(Node):
         new frame comes once the arm is out of view: its goal waits at the executor while
         the arm finishes the last pick)."""
         key = self.frames.actable() if self.running else None
-        if key is None or not self.pick_client.server_is_ready():
+        if key is None or (self.params["send_goals"] and not self.pick_client.server_is_ready()):
             return
         pixel = self.choose(key, self.frames.frames[key])
         if pixel is None:
             return
         self.frames.acted_on(key)
+        stamped = Header(stamp=Time(sec=key[0], nanosec=key[1]), frame_id=self.frame_id)
+        self.pick_pub.publish(PickPoint(header=stamped, row=int(pixel[0]), col=int(pixel[1])))
+        if not self.params["send_goals"]:
+            return
         self.in_flight += 1
         self.diagnostics.count("goals")
         goal = ExecutePick.Goal(row=float(pixel[0]), col=float(pixel[1]))

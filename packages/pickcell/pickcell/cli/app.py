@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from pickcell.cli.choices import Actor, Failure, Mode, Policy, RenderPath
+from pickcell.cli.choices import Actor, Failure, Mode, Pace, Policy, RenderPath
 from pickcell.cli.learning import evaluate, train_app
 from pickcell.cli.support import OBS_SIZES, Discovery, DomainId, Restarts, WeightsKey
 from pickcell_core.sim.constants import DEFAULT_OBS_SIZE_PX
@@ -17,7 +17,9 @@ SimTime = Annotated[
     bool, typer.Option("--sim-time", help="Every cell node on its cell's simulated clock (use_sim_time; stamps in simulated time).")
 ]
 FAILURE_HELP = "What a failed attempt does: discard (takes the last-generated parcel away, as the paper's code) or keep."
-app = typer.Typer(add_completion=False, no_args_is_help=True, help="pickcell: learning sequential picking from pixels.")
+app = typer.Typer(
+    add_completion=False, no_args_is_help=True, rich_markup_mode=None, help="pickcell: learning sequential picking from pixels."
+)
 app.add_typer(train_app, name="train")
 app.command("eval")(evaluate)
 
@@ -263,7 +265,41 @@ def status(
     raise typer.Exit(0 if healthy(nodes) else 1)
 
 
-bag_app = typer.Typer(no_args_is_help=True, help="Episode bags: repair what a killed recorder left.")
+@app.command()
+def play(
+    bag: Annotated[Path, typer.Argument(help="An episode bag (rosbag2 folder) recorded by pickcell (up --record, record-expert).")],
+    domain_id: Annotated[
+        int | None, typer.Option(min=0, max=232, help="ROS_DOMAIN_ID of the graph to play into (default: $ROS_DOMAIN_ID; one is needed).")
+    ] = None,
+    discovery: Discovery = "localhost",
+    namespace: Annotated[str, typer.Option(help="The cell namespace to publish in (the policy's).")] = "/cell_0",
+    pace: Annotated[
+        Pace, typer.Option(help="recorded: the recorded gaps / --rate; consumer: each frame once the policy answered the last.")
+    ] = Pace.recorded,
+    rate: Annotated[float, typer.Option(min=0.01, max=1000.0, help="recorded pace: speed factor.")] = 1.0,
+) -> None:
+    """Publish a recorded episode's camera topics, camera_info, tf_static and episode events
+    as its cell did (the play node), for a policy acting with no simulator:
+    `ros2 run pickcell policy --ros-args -r __ns:=/cell_0 -p checkpoint:=CKPT -p camera_node:=play
+    -p executor_node:=play -p send_goals:=false`."""
+    import os
+    import sys
+
+    from pickcell.graph.processes import isolated_env
+
+    if domain_id is None and not os.environ.get("ROS_DOMAIN_ID", "").isdigit():
+        typer.echo("error: which graph? give --domain-id (or ROS_DOMAIN_ID): the domain of the policy that is to see the frames", err=True)
+        raise typer.Exit(2)
+    if not (bag / "metadata.yaml").is_file():
+        typer.echo(f"error: {bag} is not a bag folder (no metadata.yaml)", err=True)
+        raise typer.Exit(2)
+    domain = domain_id if domain_id is not None else int(os.environ["ROS_DOMAIN_ID"])
+    exe = Path(sys.executable).with_name("play")
+    args = ["-r", f"__ns:={namespace}", "-p", f"bag:={bag.resolve()}", "-p", f"pace:={pace.value}", "-p", f"rate:={rate}"]
+    os.execve(exe, [str(exe), "--ros-args", *args], isolated_env(domain, discovery))
+
+
+bag_app = typer.Typer(no_args_is_help=True, rich_markup_mode=None, help="Episode bags: repair what a killed recorder left.")
 app.add_typer(bag_app, name="bag")
 
 

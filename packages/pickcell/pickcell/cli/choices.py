@@ -6,6 +6,7 @@ import enum
 
 from pickcell.cell_nodes import IMAGE_TRANSPORTS
 from pickcell.weights import TRANSPORTS
+from pickcell_core.data.playback import PACES
 from pickcell_core.learning.bco import INVERSE_FROM
 from pickcell_core.learning.mask import MASKS
 from pickcell_core.learning.presets import CRITICS, EXPLORATIONS, LOSSES, PRESETS
@@ -63,3 +64,4 @@ Lambda2Schedule = _choices("Lambda2Schedule", LAMBDA2_SCHEDULES, "How URSfO's la
 InverseFrom = _choices("InverseFrom", INVERSE_FROM, "The cell's own transitions BCO's inverse model learns from.")
 WeightsTransport = _choices("WeightsTransport", TRANSPORTS, "How the trainer sends weights to the policy nodes (pickcell.weights).")
 ImageTransport = _choices("ImageTransport", IMAGE_TRANSPORTS, "How colour frames reach the trainer: raw, or PNG (lossless).")
+Pace = _choices("Pace", PACES, "How a bag is played: at its recorded gaps, or as fast as its consumer answers.")
