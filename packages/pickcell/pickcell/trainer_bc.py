@@ -9,9 +9,8 @@ import torch
 from rclpy.impl.rcutils_logger import RcutilsLogger
 
 from pickcell.trainer_params import own_batch
-from pickcell_core.data.demos import demonstrations, episode_seeds
-from pickcell_core.learning.bc import BC, BCConfig
-from pickcell_core.learning.train import train_bc
+from pickcell_core.learning.bc import BCConfig
+from pickcell_core.learning.train import train_bc_on_bags
 
 BC_OPTIONS = ("lr", "batch_size", "width", "augment", "seed")  # the trainer's parameters that are BCConfig's
 
@@ -23,17 +22,10 @@ def run_bc(p: dict, out_dir: Path, device: torch.device, announce: Callable[[Pat
     try:
         if not p["demos"]:
             raise ValueError("bc needs parameter 'demos': a folder of expert episode bags")
-        first = p["max_demos"] or None
-        data, seeds = demonstrations(Path(p["demos"]), first), episode_seeds(Path(p["demos"]), first)
-    except (FileNotFoundError, ValueError) as err:
-        logger.error(str(err))
-        raise SystemExit(2) from err
-    cfg = BCConfig(**{k: v for k, v in own_batch(p).items() if k in BC_OPTIONS})
-    try:
-        learner = BC(cfg, device)
-        keep = p["keep_checkpoints"]
-        path = train_bc(learner, data, p["steps"], out_dir, p["checkpoint_every"], seeds, on_checkpoint=announce, keep_checkpoints=keep)
-    except ValueError as err:  # a checkpoint to resume from that cannot be read or does not fit
+        cfg = BCConfig(**{k: v for k, v in own_batch(p).items() if k in BC_OPTIONS})
+        every, keep = p["checkpoint_every"], p["keep_checkpoints"]
+        path, data = train_bc_on_bags(Path(p["demos"]), p["max_demos"] or None, cfg, device, p["steps"], out_dir, every, keep, announce)
+    except (FileNotFoundError, ValueError) as err:  # demonstrations, or a checkpoint to resume from, that cannot be used
         logger.error(str(err))
         raise SystemExit(2) from err
     logger.info(f"trained bc on {len(data)} picks for {p['steps']} updates: {path}")

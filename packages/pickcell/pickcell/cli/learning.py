@@ -120,17 +120,14 @@ def train_bc(
         params |= {"checkpoint_every": checkpoint_every, "keep_checkpoints": keep_checkpoints, "device": device}
         _through_graph("bc", params, out, 0, DEFAULT_OBS_SIZE_PX, log_dir, domain_id)
         return
-    from pickcell_core.data.demos import demonstrations, episode_seeds
-    from pickcell_core.learning.bc import BC, BCConfig
+    from pickcell_core.learning.bc import BCConfig
     from pickcell_core.learning.device import resolve_device, seed_everything
+    from pickcell_core.learning.train import train_bc_on_bags
 
     try:
-        data = demonstrations(demos, max_demos)
         seed_everything(seed)
-        learner = BC(BCConfig(lr=lr, batch_size=batch, width=width, augment=augment, seed=seed), resolve_device(device))
-        from pickcell_core.learning.train import train_bc as run
-
-        path = run(learner, data, steps, out, checkpoint_every, episode_seeds(demos, max_demos), keep_checkpoints=keep_checkpoints)
+        config = BCConfig(lr=lr, batch_size=batch, width=width, augment=augment, seed=seed)
+        path, data = train_bc_on_bags(demos, max_demos, config, resolve_device(device), steps, out, checkpoint_every, keep_checkpoints)
     except (FileNotFoundError, ValueError) as err:
         _fail(err)
     typer.echo(f"trained bc on {len(data)} picks of {data.episodes} episodes for {steps} steps: {path}")

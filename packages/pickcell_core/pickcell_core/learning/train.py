@@ -19,9 +19,9 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from pickcell_core.data.demos import Demonstrations
+from pickcell_core.data.demos import Demonstrations, demonstrations, episode_seeds
 from pickcell_core.learning import checkpoint
-from pickcell_core.learning.bc import BC
+from pickcell_core.learning.bc import BC, BCConfig
 from pickcell_core.learning.evaluate import EVAL_FIRST_SEED, evaluate
 from pickcell_core.learning.mask import mask_of
 from pickcell_core.learning.replay import ReplayBuffer
@@ -67,6 +67,26 @@ def train_bc(
     finally:
         log.close()
     return path if path is not None else checkpoint.newest(Path(out_dir))
+
+
+def train_bc_on_bags(
+    demos_dir: Path,
+    max_demos: int | None,
+    config: BCConfig,
+    device,
+    steps: int,
+    out_dir: Path,
+    checkpoint_every: int,
+    keep_checkpoints: int = 0,
+    on_checkpoint: Callable[[Path], None] | None = None,
+) -> tuple[Path, Demonstrations]:
+    """BC on the first ``max_demos`` (None: all) episode bags in ``demos_dir``, as `pickcell train
+    bc --in-process` and the trainer node run it: the last checkpoint and the demonstrations.
+    FileNotFoundError / ValueError for demonstrations, or a checkpoint to resume from, that cannot be used."""
+    data = demonstrations(demos_dir, max_demos)
+    seeds = episode_seeds(demos_dir, max_demos)
+    learner, keep = BC(config, device), keep_checkpoints
+    return train_bc(learner, data, steps, out_dir, checkpoint_every, seeds, on_checkpoint=on_checkpoint, keep_checkpoints=keep), data
 
 
 def make_rl_learner(algorithm: str, options: dict, obs_size: int, device, expert_obs: Path | None = None):
