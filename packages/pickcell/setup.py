@@ -35,6 +35,7 @@ setup(
             "reward = pickcell.reward_node:main",
             "recorder = pickcell.recorder_node:main",
             "play = pickcell.play_node:main",
+            "view = pickcell.view_node:main",
         ]
     },
 )

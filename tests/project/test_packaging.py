@@ -11,10 +11,10 @@ from pathlib import Path
 import pytest
 import yaml
 
-from pickcell.cell_nodes import ACTORS, CELL_NODES, GRAPH_NODES, PLAYER, RECORDER
+from pickcell.cell_nodes import ACTORS, CELL_NODES, GRAPH_NODES, PLAYER, RECORDER, VIEWER
 
 ROOT = Path(__file__).resolve().parents[2]
-NODES = (*CELL_NODES, *ACTORS, RECORDER, PLAYER, *GRAPH_NODES)
+NODES = (*CELL_NODES, *ACTORS, RECORDER, PLAYER, VIEWER, *GRAPH_NODES)
 
 
 def test_launch_file_starts_every_cell_node_with_its_params():

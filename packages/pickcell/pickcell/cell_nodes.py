@@ -9,6 +9,7 @@ import yaml
 CELL_NODES = ("executor", "camera", "reward")  # in every cell's namespace
 ACTORS = ("expert", "policy")  # one of them per cell: the scripted expert or the learned policy
 RECORDER = "recorder"  # per cell, when its episodes are recorded
+VIEWER = "view"  # the graph over the Foxglove WebSocket protocol (pickcell view), once per graph
 PLAYER = "play"  # a recorded episode bag published as its cell did (pickcell play), in place of camera and executor
 GRAPH_NODES = ("trainer", "discriminator")  # once per graph (root namespace), while training
 IMAGE_TRANSPORTS = ("raw", "compressed")  # how the trainer takes colour frames: Image, or the camera's PNG CompressedImage

@@ -1,6 +1,6 @@
 """QoS profiles of the cell's topics beyond sensor data (qos_profile_sensor_data)."""
 
-from rclpy.qos import DurabilityPolicy, QoSProfile
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from pickcell_core.sim import constants as C
 
@@ -36,3 +36,17 @@ WEIGHTS_DATA = QoSProfile(depth=256, durability=DurabilityPolicy.TRANSIENT_LOCAL
 def weights_data_reader(depth: int) -> QoSProfile:
     """WEIGHTS_DATA for a receiver that queues ``depth`` chunks (those its weights budget holds)."""
     return QoSProfile(depth=depth, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def like_publishers(publishers: list, depth: int) -> tuple[QoSProfile, bool]:
+    """A subscription that matches every one of ``publishers`` (``get_publishers_info_by_topic``)
+    and gets what they latched: best effort if any is, transient-local if all are (a
+    transient-local reader matches no volatile writer); and whether it is latched."""
+    best_effort = any(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for i in publishers)
+    latched = bool(publishers) and all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in publishers)
+    qos = QoSProfile(
+        depth=depth,
+        reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+    )
+    return qos, latched

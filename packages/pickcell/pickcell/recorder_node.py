@@ -30,13 +30,13 @@ from pathlib import Path
 
 from ament_index_python.packages import get_package_share_directory
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 
 from pickcell import runtime
 from pickcell.diagnostics import Diagnostics
 from pickcell.params import Param, ParameterError, declare_all
-from pickcell.qos import LATCHED, RESULTS_LIVE
+from pickcell.qos import LATCHED, RESULTS_LIVE, like_publishers
 from pickcell_core.data.bags import BagWriter, pickcell_typestore, unused_path
 from pickcell_interfaces.msg import EpisodeEvent, PickResult
 
@@ -100,13 +100,8 @@ class RecorderNode(Node):
             publishers = self.get_publishers_info_by_topic(topic)
             if not publishers:  # seen through a subscriber only: its publishers' QoS is not known yet
                 continue
-            best_effort = any(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for i in publishers)
-            latched = all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in publishers) and publishers
-            qos = QoSProfile(
-                depth=STATE_TOPIC_DEPTH if topic.rsplit("/", 1)[-1] in ("joint_states", "tf") else SUBSCRIPTION_DEPTH,
-                reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
-                durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
-            )
+            depth = STATE_TOPIC_DEPTH if topic.rsplit("/", 1)[-1] in ("joint_states", "tf") else SUBSCRIPTION_DEPTH
+            qos, latched = like_publishers(publishers, depth)
             callback = lambda raw, info, t=topic: self.on_message(t, raw, info)  # noqa: E731
             self.create_subscription(getattr(module, name), topic, callback, qos, raw=True)
             self.subscribed[topic] = (msgtype, [bag_qos(i.qos_profile) for i in publishers])

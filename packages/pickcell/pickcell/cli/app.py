@@ -246,14 +246,10 @@ def status(
     """The health of a running graph, node by node, from /diagnostics: level (OK, WARN: a
     refusal in the last 10 s, ERROR), message, rates, refusals. Exit 1 unless some node
     reports and every one that does is OK."""
-    import os
 
     from pickcell.graph.status import healthy, read_health
 
-    if domain_id is None and not os.environ.get("ROS_DOMAIN_ID", "").isdigit():
-        typer.echo("error: which graph? give --domain-id (or ROS_DOMAIN_ID): the domain its command printed", err=True)
-        raise typer.Exit(2)
-    domain = domain_id if domain_id is not None else int(os.environ["ROS_DOMAIN_ID"])
+    domain = _running_graph(domain_id, "the domain its command printed")
     nodes = read_health(domain, discovery, listen_s)
     for n in nodes:
         if as_json:
@@ -282,21 +278,51 @@ def play(
     as its cell did (the play node), for a policy acting with no simulator:
     `ros2 run pickcell policy --ros-args -r __ns:=/cell_0 -p checkpoint:=CKPT -p camera_node:=play
     -p executor_node:=play -p send_goals:=false`."""
+
+    domain = _running_graph(domain_id, "the domain of the policy that is to see the frames")
+    if not (bag / "metadata.yaml").is_file():
+        typer.echo(f"error: {bag} is not a bag folder (no metadata.yaml)", err=True)
+        raise typer.Exit(2)
+    args = ["-r", f"__ns:={namespace}", "-p", f"bag:={bag.resolve()}", "-p", f"pace:={pace.value}", "-p", f"rate:={rate}"]
+    _exec_node("play", args, domain, discovery)
+
+
+@app.command()
+def view(
+    domain_id: Annotated[
+        int | None, typer.Option(min=0, max=232, help="ROS_DOMAIN_ID of the graph to show (default: $ROS_DOMAIN_ID; one is needed).")
+    ] = None,
+    discovery: Discovery = "localhost",
+    host: Annotated[str, typer.Option(help="Address to serve on (127.0.0.1: this host only; 0.0.0.0: every interface).")] = "127.0.0.1",
+    port: Annotated[int, typer.Option(min=0, max=65535, help="TCP port (Foxglove's default 8765; 0: any free one).")] = 8765,
+) -> None:
+    """Serve a running graph over the Foxglove WebSocket protocol (the view node; foxglove_bridge's
+    role): open Foxglove, connect to ws://HOST:PORT, and import docs/foxglove_layout.json."""
+    domain = _running_graph(domain_id, "the domain its command printed")
+    _exec_node("view", ["-p", f"host:={host}", "-p", f"port:={port}"], domain, discovery)
+
+
+def _running_graph(domain_id: int | None, which: str) -> int:
+    """The ROS domain of a running graph: --domain-id, else $ROS_DOMAIN_ID; exit 2 without either."""
+    import os
+
+    if domain_id is not None:
+        return domain_id
+    if not os.environ.get("ROS_DOMAIN_ID", "").isdigit():
+        typer.echo(f"error: which graph? give --domain-id (or ROS_DOMAIN_ID): {which}", err=True)
+        raise typer.Exit(2)
+    return int(os.environ["ROS_DOMAIN_ID"])
+
+
+def _exec_node(name: str, ros_args: list[str], domain: int, discovery: str) -> None:
+    """Become node ``name`` (its executable beside this one) on ``domain``."""
     import os
     import sys
 
     from pickcell.graph.processes import isolated_env
 
-    if domain_id is None and not os.environ.get("ROS_DOMAIN_ID", "").isdigit():
-        typer.echo("error: which graph? give --domain-id (or ROS_DOMAIN_ID): the domain of the policy that is to see the frames", err=True)
-        raise typer.Exit(2)
-    if not (bag / "metadata.yaml").is_file():
-        typer.echo(f"error: {bag} is not a bag folder (no metadata.yaml)", err=True)
-        raise typer.Exit(2)
-    domain = domain_id if domain_id is not None else int(os.environ["ROS_DOMAIN_ID"])
-    exe = Path(sys.executable).with_name("play")
-    args = ["-r", f"__ns:={namespace}", "-p", f"bag:={bag.resolve()}", "-p", f"pace:={pace.value}", "-p", f"rate:={rate}"]
-    os.execve(exe, [str(exe), "--ros-args", *args], isolated_env(domain, discovery))
+    exe = Path(sys.executable).with_name(name)
+    os.execve(exe, [str(exe), "--ros-args", *ros_args], isolated_env(domain, discovery))
 
 
 bag_app = typer.Typer(no_args_is_help=True, rich_markup_mode=None, help="Episode bags: repair what a killed recorder left.")
