@@ -1,6 +1,9 @@
 """The arm's state for ROS: ``joint_states`` (positions and velocities) and its moving links on
 ``tf`` while the world moves, ``tf_static`` (the fixed joints, base_link -> the camera's
-optical frame) and ``robot_description`` (the URDF) latched."""
+optical frame) and ``robot_description`` (the URDF) latched. The transforms go out twice: on
+the cell's own ``tf`` / ``tf_static`` (what its bags hold) and on the global ``/tf`` /
+``/tf_static``, where tf2, RViz and Foxglove look, one tree for every cell (their frames
+prefixed ``cell_i/``, as robot_state_publisher's ``frame_prefix``)."""
 
 from __future__ import annotations
 
@@ -32,13 +35,14 @@ class ArmState:
     def __init__(self, node: Node, world: World, prefix: str, stamp: Time) -> None:
         self.world, self.prefix = world, prefix
         self.joint_pub = node.create_publisher(JointState, "joint_states", STATE_DEPTH)
-        self.tf_pub = node.create_publisher(TFMessage, "tf", STATE_DEPTH)
-        self.tf_static_pub = node.create_publisher(TFMessage, "tf_static", LATCHED_LAST)
+        self.tf_pubs = [node.create_publisher(TFMessage, topic, STATE_DEPTH) for topic in ("tf", "/tf")]
+        tf_static_pubs = [node.create_publisher(TFMessage, topic, LATCHED_LAST) for topic in ("tf_static", "/tf_static")]
         self.description_pub = node.create_publisher(String, "robot_description", LATCHED_LAST)
         self.description_pub.publish(String(data=Path(urdf_path()).read_text()))
         self.arm_tree = ArmTree.of(world.robot_id, world.client_id)
         _, fixed = self.arm_tree.transforms(world.robot_id, world.client_id)
-        self.tf_static_pub.publish(tf_message([*fixed, camera_transform()], stamp, prefix))
+        for pub in tf_static_pubs:
+            pub.publish(tf_message([*fixed, camera_transform()], stamp, prefix))
 
     def publish(self, stamp: Time) -> None:
         """The arm now: sensor_msgs/JointState (positions, velocities) and its links on tf, stamped ``stamp``."""
@@ -47,4 +51,6 @@ class ArmState:
         msg.velocity = [float(v) for v in self.world.joint_velocities()]
         self.joint_pub.publish(msg)
         moving, _ = self.arm_tree.transforms(self.world.robot_id, self.world.client_id)
-        self.tf_pub.publish(tf_message(moving, stamp, self.prefix))
+        links = tf_message(moving, stamp, self.prefix)
+        for pub in self.tf_pubs:
+            pub.publish(links)
