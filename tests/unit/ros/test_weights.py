@@ -17,17 +17,8 @@ from pickcell import weights
 from pickcell.params import ParameterError
 from pickcell_core.learning import checkpoint
 from pickcell_core.learning import weights_transfer as transfer
-from pickcell_core.learning.qmap import QMapNet
 
 KEY = b"0123456789abcdef-shared"
-
-
-@pytest.fixture
-def saved(tmp_path):
-    """An actor checkpoint as the trainer writes it: a width-0.25 Q network (2.4 MB) and its metadata."""
-    net = QMapNet(0.25)
-    meta = {"algorithm": "dql", "step": 7, "network": net.shape(), "critic": "double_dqn", "obs_size": 64}
-    return checkpoint.save(tmp_path / "actor", {f"qnet.{k}": v for k, v in net.state_dict().items()}, meta)
 
 
 def test_a_message_carries_every_field_of_a_chunk():
