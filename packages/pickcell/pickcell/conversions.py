@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import math
 import zlib
 
@@ -202,3 +203,9 @@ def pose_arrays(pose: Pose) -> tuple[np.ndarray, np.ndarray]:
     q = pose.orientation
     rot = np.array(pb.getMatrixFromQuaternion([q.x, q.y, q.z, q.w])).reshape(3, 3)
     return np.array([pose.position.x, pose.position.y, pose.position.z]), rot
+
+
+def message_type(name: str) -> type:
+    """The rclpy message class of a ROS type name (``sensor_msgs/msg/Image``), as a graph or a bag names it."""
+    package, kind, msg = name.split("/")
+    return getattr(importlib.import_module(f"{package}.{kind}"), msg)

@@ -16,7 +16,6 @@ later, for latched readers), logging the frames left unanswered. For a policy to
 
 from __future__ import annotations
 
-import importlib
 import time
 from pathlib import Path
 
@@ -25,6 +24,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 
 from pickcell import runtime
+from pickcell.conversions import message_type
 from pickcell.diagnostics import Diagnostics
 from pickcell.params import Param, ParameterError, declare_all
 from pickcell.qos import LATCHED, LATCHED_LAST
@@ -42,12 +42,6 @@ PARAMS = (
     Param("match_wait_s", 10.0, "Wait at most this long for a reader of the colour topic before playing, s", 0.0, 3600.0),
     Param("linger_s", 1.0, "After the last message, stay this long (latched readers), s", 0.0, 60.0),
 )
-
-
-def message_type(name: str) -> type:
-    """The rclpy message class of a bag's type name (``sensor_msgs/msg/Image``)."""
-    package, kind, msg = name.split("/")
-    return getattr(importlib.import_module(f"{package}.{kind}"), msg)
 
 
 class PlayNode(Node):

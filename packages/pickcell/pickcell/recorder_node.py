@@ -34,6 +34,7 @@ from rclpy.qos import QoSProfile
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 
 from pickcell import runtime
+from pickcell.conversions import message_type
 from pickcell.diagnostics import Diagnostics
 from pickcell.params import Param, ParameterError, declare_all
 from pickcell.qos import LATCHED, RESULTS_LIVE, like_publishers
@@ -95,15 +96,13 @@ class RecorderNode(Node):
             if topic not in self.topics or topic in self.subscribed:
                 continue
             msgtype = types[0]
-            package, _, name = msgtype.split("/")
-            module = __import__(f"{package}.msg", fromlist=[name])
             publishers = self.get_publishers_info_by_topic(topic)
             if not publishers:  # seen through a subscriber only: its publishers' QoS is not known yet
                 continue
             depth = STATE_TOPIC_DEPTH if topic.rsplit("/", 1)[-1] in ("joint_states", "tf") else SUBSCRIPTION_DEPTH
             qos, latched = like_publishers(publishers, depth)
             callback = lambda raw, info, t=topic: self.on_message(t, raw, info)  # noqa: E731
-            self.create_subscription(getattr(module, name), topic, callback, qos, raw=True)
+            self.create_subscription(message_type(msgtype), topic, callback, qos, raw=True)
             self.subscribed[topic] = (msgtype, [bag_qos(i.qos_profile) for i in publishers])
             if latched and msgtype not in EPISODE_TYPES:  # (events and results: each bag has its own)
                 self.latched.setdefault(topic, b"")

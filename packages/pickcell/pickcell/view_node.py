@@ -23,6 +23,7 @@ from rclpy.node import Node
 from rosbags.typesys.base import TypesysError
 
 from pickcell import runtime
+from pickcell.conversions import message_type
 from pickcell.diagnostics import Diagnostics
 from pickcell.params import Param, ParameterError, declare_all
 from pickcell.qos import like_publishers
@@ -71,10 +72,8 @@ class ViewNode(Node):
                 continue
             schema = foxglove.Schema(name=msgtype, encoding="ros2msg", data=definition.encode())
             self.channels[topic] = foxglove.Channel(topic, message_encoding="cdr", schema=schema)
-            package, _, name = msgtype.split("/")
-            module = __import__(f"{package}.msg", fromlist=[name])
             qos, _ = like_publishers(publishers, DEPTH)
-            self.create_subscription(getattr(module, name), topic, lambda raw, t=topic: self.forward(t, raw), qos, raw=True)
+            self.create_subscription(message_type(msgtype), topic, lambda raw, t=topic: self.forward(t, raw), qos, raw=True)
             self.diagnostics.count("topics")
 
     def forward(self, topic: str, raw: bytes) -> None:
