@@ -23,7 +23,7 @@ services:
     command: ["ros2", "run", "pickcell", "reward", "--ros-args", "-r", "__ns:=/cell_0", "-r", "/clock:=clock", "--params-file", "/ws/src/params/reward.yaml"]
   expert:
     <<: *node
-    command: ["ros2", "run", "pickcell", "expert", "--ros-args", "-r", "__ns:=/cell_0", "-r", "/clock:=clock", "--params-file", "/ws/src/params/expert.yaml"]
+    command: ["ros2", "run", "pickcell", "expert", "--ros-args", "-r", "__ns:=/cell_0", "-r", "/clock:=clock", "--params-file", "/ws/src/params/expert.yaml", "-p", "frame_prefix:=cell_0/"]
   policy:  # the learned actor instead of the expert: docker-compose --profile learned up (and stop expert)
     <<: *node
     profiles: ["learned"]

@@ -11,10 +11,11 @@
     torch_threads: 1                        # torch intra-op threads (inference of one frame at a time beside the other nodes; 0: every core)
     device: cpu                             # auto | cpu | cuda
     frame_id: camera_color_optical_frame    # of the Q-map image
-    frame_prefix: ""                        # prefix of every frame id sent (pickcell up and the launch file give cell_i/)
     weights_key: ""                         # file of the key shared with the trainer: only weights_data signed with it load (empty: any)
     weights_budget_mb: 256                  # MiB of weights_data contents whose chunks are still coming, all together
     weights_expiry_s: 30.0                  # a weights_data content with no new chunk for this long is dropped
     camera_node: camera                     # frames and camera_info only from this node (in the cell's namespace, or /absolute; empty: any)
     executor_node: executor                 # episode events only from this node (in the cell's namespace, or /absolute; empty: any)
     send_goals: true                        # false: only publish each pick on ~/pick (acting on a played bag: pickcell play)
+    base_frame: base_link                   # frame of the pick poses on ~/pick_pose (the robot's base), after frame_prefix
+    frame_prefix: ""                        # prefix of every frame id sent (pickcell up and the launch file give cell_i/)

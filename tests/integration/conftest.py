@@ -15,6 +15,9 @@ from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
 from pickcell.graph import processes
+from pickcell_core.topics import COLOR_TOPIC, DEPTH_TOPIC, SEGMENTATION_TOPIC
+
+CAMERA_TOPICS = {"color": COLOR_TOPIC, "depth": DEPTH_TOPIC, "segmentation": SEGMENTATION_TOPIC}  # by part, as the fakes publish them
 
 __all__ = ["free_domain_id"]  # the tests' domains, imported from here by the integration tests
 

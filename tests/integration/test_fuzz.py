@@ -19,14 +19,14 @@ from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import Image, JointState
 from std_msgs.msg import Header
 
-from pickcell.conversions import image_msg
+from pickcell.images import image_msg
 from pickcell_core.episode import run_episode
 from pickcell_core.sim.cell import PickingCell
 from pickcell_interfaces.action import ExecutePick
 from pickcell_interfaces.msg import EpisodeEvent, ParcelPoses, PickResult
 from pickcell_interfaces.srv import ComputeReward, ResetScene
 
-from .conftest import spin_until
+from .conftest import CAMERA_TOPICS, spin_until
 from .test_graph import NS, latest_frame_stamp, reset
 
 pytestmark = pytest.mark.slow
@@ -169,7 +169,7 @@ def test_a_cell_survives_a_fuzzing_client_and_then_scores_as_before(graph, twin_
     # 300 bad images (from a node named like the camera: the actor's checks see them) and the
     # poison messages while the expert plays the episode
     pubs = {
-        part: twin_camera.create_publisher(Image, f"{NS}/camera/{part}/image_raw", qos_profile_sensor_data)
+        part: twin_camera.create_publisher(Image, f"{NS}/{CAMERA_TOPICS[part]}", qos_profile_sensor_data)
         for part in ("color", "depth", "segmentation")
     }
     poses = probe.create_publisher(ParcelPoses, f"{NS}/parcel_poses", 5)

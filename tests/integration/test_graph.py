@@ -14,33 +14,34 @@ import numpy as np
 import pybullet as pb
 import pytest
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Pose
+from geometry_msgs.msg import Pose, PoseStamped
 from rclpy.action import ActionClient, get_action_names_and_types
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from rosbags.rosbag2 import Reader
 from sensor_msgs.msg import Image
 from std_msgs.msg import Header
 
-from pickcell.conversions import image_msg
 from pickcell.graph import processes
+from pickcell.images import image_msg
 from pickcell.qos import LATCHED
 from pickcell.recorder_node import RECORDED_TOPICS
 from pickcell_core.data.bags import is_complete, pickcell_typestore, read_messages
 from pickcell_core.episode import run_episode
 from pickcell_core.sim.cell import PickingCell
+from pickcell_core.topics import DEPTH_TOPIC
 from pickcell_interfaces.action import ExecutePick
 from pickcell_interfaces.msg import EpisodeEvent, ParcelPoses, PickResult
 from pickcell_interfaces.srv import ComputeReward, ResetScene
 
-from .conftest import BIN, check_parameter_sets, free_domain_id, spin_until
+from .conftest import BIN, CAMERA_TOPICS, check_parameter_sets, free_domain_id, spin_until
 
 ROOT = Path(__file__).resolve().parents[2]
 NS = "/cell_0"
 EXPECTED_TOPICS = {
     f"{NS}/camera/color/image_raw": "sensor_msgs/msg/Image",
     f"{NS}/camera/color/camera_info": "sensor_msgs/msg/CameraInfo",
-    f"{NS}/camera/depth/image_raw": "sensor_msgs/msg/Image",
-    f"{NS}/camera/depth/camera_info": "sensor_msgs/msg/CameraInfo",
+    f"{NS}/camera/aligned_depth_to_color/image_raw": "sensor_msgs/msg/Image",
+    f"{NS}/camera/aligned_depth_to_color/camera_info": "sensor_msgs/msg/CameraInfo",
     f"{NS}/camera/segmentation/image_raw": "sensor_msgs/msg/Image",
     f"{NS}/parcel_poses": "pickcell_interfaces/msg/ParcelPoses",
     f"{NS}/joint_states": "sensor_msgs/msg/JointState",
@@ -124,11 +125,11 @@ def test_expert_episode_through_the_graph_matches_in_process_and_is_recorded(gra
     assert topics.count(f"{NS}/camera/color/image_raw") == 43 and topics.count(f"{NS}/pick_result") == 42
 
 
-def latest_frame_stamp(probe) -> Time:
+def latest_frame_stamp(probe, depth_topic: str = f"{NS}/{DEPTH_TOPIC}") -> Time:
     """The stamp of a frame the executor has the camera render now (asked again until one
     arrives: the depth topic is best effort)."""
     got = []
-    sub = probe.create_subscription(Image, f"{NS}/camera/depth/image_raw", got.append, qos_profile_sensor_data)
+    sub = probe.create_subscription(Image, depth_topic, got.append, qos_profile_sensor_data)
     from std_srvs.srv import Trigger
 
     client = probe.create_client(Trigger, f"{NS}/capture_frame")
@@ -142,15 +143,17 @@ def latest_frame_stamp(probe) -> Time:
         if got:
             break
     assert got, "no frame after 12 capture requests"
+    settled = time.monotonic() + 0.5  # a frame rendered before ours may have come first
+    spin_until(probe, lambda: time.monotonic() > settled)
     probe.destroy_subscription(sub)
-    return got[-1].header.stamp
+    return max((m.header.stamp for m in got), key=lambda t: (t.sec, t.nanosec))
 
 
-def send_goal(probe, row: float, col: float, stamp: Time) -> ExecutePick.Result | None:
+def send_goal(probe, row: float, col: float, stamp: Time, pose: PoseStamped | None = None) -> ExecutePick.Result | None:
     """The goal's result, or None if the executor refused the goal."""
     client = ActionClient(probe, ExecutePick, f"{NS}/execute_pick")
     spin_until(probe, client.server_is_ready)
-    goal = ExecutePick.Goal(row=row, col=col, frame_stamp=stamp)
+    goal = ExecutePick.Goal(row=row, col=col, frame_stamp=stamp, pose=pose or PoseStamped())
     sent = client.send_goal_async(goal)
     spin_until(probe, sent.done)
     if not sent.result().accepted:
@@ -241,7 +244,7 @@ def test_future_stamps_bad_poses_and_unrequested_frames_are_refused_and_the_epis
     results = []
     probe.create_subscription(PickResult, f"{NS}/pick_result", results.append, 100)
     parts = ("color", "depth", "segmentation")
-    pubs = {part: twin_camera.create_publisher(Image, f"{NS}/camera/{part}/image_raw", qos_profile_sensor_data) for part in parts}
+    pubs = {part: twin_camera.create_publisher(Image, f"{NS}/{CAMERA_TOPICS[part]}", qos_profile_sensor_data) for part in parts}
     poses_pub = probe.create_publisher(ParcelPoses, f"{NS}/parcel_poses", 5)
     os.kill(expert.popen.pid, signal.SIGSTOP)  # the actor must not act meanwhile
     try:
@@ -352,7 +355,7 @@ def test_unknown_or_out_of_range_parameter_stops_the_node_with_its_name(tmp_path
     proc = subprocess.run(alone, env=env, capture_output=True, text=True, timeout=60)
     assert proc.returncode != 0 and "'obs_size'" in proc.stderr  # the camera's alone
     proc = subprocess.run(alone[:-2], env=env, capture_output=True, text=True, timeout=60)
-    assert proc.returncode == 2 and "no camera_info on /nowhere/camera/depth/camera_info within 1 s" in proc.stderr
+    assert proc.returncode == 2 and "no camera_info on /nowhere/camera/aligned_depth_to_color/camera_info within 1 s" in proc.stderr
 
 
 @pytest.mark.slow

@@ -24,8 +24,8 @@ from safetensors.numpy import load_file
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 
-from pickcell.conversions import image_msg
 from pickcell.graph import processes
+from pickcell.images import image_msg
 from pickcell.qos import LATCHED, LATCHED_LAST, RESULTS
 from pickcell_core.sim import constants as C
 from pickcell_interfaces.msg import EpisodeEvent, PickResult

@@ -21,8 +21,8 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import String
 
 from pickcell import discriminator_node, policy_node, trainer_node
-from pickcell.conversions import image_array
 from pickcell.graph import processes
+from pickcell.images import image_array
 from pickcell.qos import LATCHED, RESULTS, WEIGHTS_DATA
 from pickcell.weights import weights_messages
 from pickcell_core.data.bags import BagWriter, pickcell_typestore, read_messages
@@ -211,9 +211,13 @@ def test_policy_node_with_the_workspace_mask_picks_only_inside_the_workspace_on_
         def on_depth(msg: Image) -> None:
             depths[(msg.header.stamp.sec, msg.header.stamp.nanosec)] = image_array(msg, "32FC1", 64)
 
-        probe.create_subscription(Image, f"{NS}/camera/depth/image_raw", on_depth, qos_profile_sensor_data)
+        probe.create_subscription(Image, f"{NS}/camera/aligned_depth_to_color/image_raw", on_depth, qos_profile_sensor_data)
         reset = probe.create_client(ResetScene, f"{NS}/reset_scene")
-        spin_until(probe, lambda: reset.service_is_ready() and probe.count_publishers(f"{NS}/camera/depth/image_raw") >= 1, graph=g)
+        spin_until(
+            probe,
+            lambda: reset.service_is_ready() and probe.count_publishers(f"{NS}/camera/aligned_depth_to_color/image_raw") >= 1,
+            graph=g,
+        )
         future = reset.call_async(ResetScene.Request(seed=EVAL_FIRST_SEED + 11, mode="side"))
         spin_until(probe, lambda: future.done() and any(r.done for r in results), timeout_s=120.0, graph=g)
         masked, unmasked = [], []  # (outcome, in the mask) of the picks on frames with / without a pixel in the workspace

@@ -94,7 +94,11 @@ def _check_view(client: Client, g, probe) -> None:
     assert tf["schemaName"] == "tf2_msgs/msg/TFMessage" and "MSG: geometry_msgs/TransformStamped" in tf["schema"]
     layout = json.loads((ROOT / "docs" / "foxglove_layout.json").read_text())
     shown = {t.split(".")[0] for t in re.findall(r'"(/[a-z_0-9/]+(?:\.[a-z_]+)?)"', json.dumps(layout))}
-    spin_until(probe, lambda: shown - {f"{NS}/policy/q_map"} <= client.channels.keys(), 30, g)  # (the Q map: a policy's)
+    expected = {t for t in shown if not t.startswith(f"{NS}/policy/")}  # (Q map, markers, pose: a policy's; here the expert acts)
+    spin_until(probe, lambda: expected <= client.channels.keys(), 30, g)
+    with client.lock:
+        markers = client.channels[f"{NS}/expert/markers"]
+    assert markers["schemaName"] == "visualization_msgs/msg/MarkerArray" and "MSG: visualization_msgs/Marker" in markers["schema"]
 
     frames: dict[tuple[int, int], bytes] = {}
     tfs: dict[tuple[int, int], list] = {}

@@ -1,14 +1,16 @@
 """What every actor of the cell shares: frames in, one ``execute_pick`` goal per frame out.
 
-For the newest complete frame (its parts: images, parcel poses; one stamp) not acted on while an episode
-runs (``pickcell_core.actor_frames``), ``choose`` gives a pixel: published on ``~/pick`` (PickPoint with
-the frame's stamp) and sent as a goal with that stamp (``send_goals`` false: only published, e.g. on a
-played bag). Size and intrinsics come from the camera's latched camera_info (``pickcell_core.actor_camera``);
-images of another size or encoding, bad poses, stamps ahead of this node's clock are logged and dropped.
-Started mid-episode with no frame to act on, it asks the executor for one (``capture_frame``). Frames and
-camera_info are taken only from the camera node, episode events only from the executor (``camera_node``,
-``executor_node``, by publisher GID: ``pickcell.senders``), an end only for the running episode, with
-attempts an episode can have, from the process that began it; the rest is refused, logged every 5 s at most.
+For the newest complete frame (its parts: images, parcel poses; one stamp) not acted on while an
+episode runs (``pickcell_core.actor_frames``), ``choose`` gives a pixel: published on ``~/pick``
+(PickPoint with the frame's stamp), as a base-frame pose on ``~/pick_pose`` with markers
+(``pickcell.pick_poses``), and sent as a goal with that stamp (``send_goals`` false: only published,
+e.g. on a played bag). Size and intrinsics come from the camera's latched camera_info
+(``pickcell_core.actor_camera``); images of another size or encoding, bad poses, stamps ahead of
+this node's clock are logged and dropped. Started mid-episode with no frame to act on, it asks the
+executor for one (``capture_frame``). Frames and camera_info are taken only from the camera node,
+episode events only from the executor (``camera_node``, ``executor_node``, by publisher GID:
+``pickcell.senders``), an end only for the running episode, with attempts an episode can have,
+from the process that began it; the rest is refused, logged every 5 s at most.
 """
 
 from __future__ import annotations
@@ -17,26 +19,28 @@ import functools
 import time
 
 from builtin_interfaces.msg import Time
-from rclpy.action import ActionClient
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
-from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
 from pickcell import runtime
+from pickcell.actor_goals import PickGoals
 from pickcell.cell_clock import CHECKING_CLOCK_TICKS
-from pickcell.conversions import camera_intrinsics, check_stamp, parcel_poses, received_image
+from pickcell.conversions import camera_info_intrinsics, check_stamp, parcel_poses
 from pickcell.diagnostics import Diagnostics
-from pickcell.params import Param, declare_all
+from pickcell.images import DEPTH, received_image
+from pickcell.params import FRAME_PREFIX, Param, declare_all
+from pickcell.pick_poses import PickPoses
 from pickcell.qos import LATCHED, LATCHED_LAST
 from pickcell.senders import Publishers, only_from, participant, sender_subscription
 from pickcell_core.actor_camera import ActorCamera, camera_text
 from pickcell_core.actor_frames import ActorFrames
 from pickcell_core.episode_events import end_refusal
 from pickcell_core.sim.camera import Intrinsics
-from pickcell_interfaces.action import ExecutePick
+from pickcell_core.sim.frames import BASE_FRAME
+from pickcell_core.topics import COLOR_INFO_TOPIC, COLOR_TOPIC, DEPTH_TOPIC, SEGMENTATION_TOPIC
 from pickcell_interfaces.msg import EpisodeEvent, ParcelPoses, PickPoint
 
 FRESH_FRAME_AFTER_S = 1.0  # an episode without a frame to act on this long: ask for one (at most this often)
@@ -45,17 +49,14 @@ ACTOR_PARAMS = (
     Param("camera_node", "camera", "Node whose frames and camera_info are taken (in this node's namespace, or /absolute; empty: any)"),
     Param("executor_node", "executor", "Node whose episode events are taken (in this node's namespace, or /absolute; empty: any)"),
     Param("send_goals", True, "Send each pick to the executor (false: only publish it on ~/pick, e.g. acting on a played bag)"),
+    Param("base_frame", BASE_FRAME, "Frame of the pick poses (the robot's base, REP 105), after frame_prefix"),
+    FRAME_PREFIX,
 )
 IMAGE_INPUTS = {
-    "rgb": ("camera/color/image_raw", "rgb8"),
-    "depth": ("camera/depth/image_raw", "32FC1"),
-    "segmentation": ("camera/segmentation/image_raw", "32SC1"),
+    "rgb": (COLOR_TOPIC, "rgb8"),
+    "depth": (DEPTH_TOPIC, DEPTH),  # 32FC1 (m) or 16UC1 (mm), in metres
+    "segmentation": (SEGMENTATION_TOPIC, "32SC1"),
 }
-
-
-def camera_info_intrinsics(raw: bytes) -> Intrinsics:
-    """The intrinsics of a serialised camera_info (ValueError, or rclpy's RuntimeError, if it has none)."""
-    return camera_intrinsics(deserialize_message(raw, CameraInfo))
 
 
 class ActorNode(Node):
@@ -76,15 +77,16 @@ class ActorNode(Node):
         # Subscribed first, so that an episode's end is read before a frame that came with it
         # (callbacks ready together run in the order their subscriptions were made).
         self.take(EpisodeEvent, "episode", executor, self.on_episode, LATCHED)
-        self.take(CameraInfo, "camera/color/camera_info", camera, lambda raw, _: self.on_camera_info(raw), LATCHED_LAST, raw=True)
+        self.take(CameraInfo, COLOR_INFO_TOPIC, camera, lambda raw, _: self.on_camera_info(raw), LATCHED_LAST, raw=True)
         self.camera_node = camera  # (full name) the only sender of the images taken
+        self.poses = PickPoses(self, self.diagnostics, self.params["frame_prefix"] + self.params["base_frame"])
+        self.subscribe_image("depth")  # always: the picks' poses need it
         for part in parts:
             self.take_part(part)
-        self.pick_client = ActionClient(self, ExecutePick, "execute_pick")
+        self.goals = PickGoals(self, self.diagnostics, self.goal_ended)
         self.pick_pub = self.create_publisher(PickPoint, "~/pick", 10)
         self.frame_id = ""  # the colour images' (the camera's optical frame): the picks' frame
         self.capture_client = self.create_client(Trigger, "capture_frame")
-        self.in_flight = 0  # goals on their way or running
         self.last_progress_s = 0.0  # when the episode began, a goal ended or a frame was asked for (monotonic)
         runtime.steady_timer(self, 0.25, self.on_timer)
 
@@ -100,6 +102,10 @@ class ActorNode(Node):
         if part == "poses":
             self.create_subscription(ParcelPoses, "parcel_poses", self.on_poses, QoSProfile(depth=5))
             return
+        if part != "depth":
+            self.subscribe_image(part)
+
+    def subscribe_image(self, part: str) -> None:
         topic, encoding = IMAGE_INPUTS[part]
         callback = functools.partial(self.on_image, part=part, encoding=encoding)
         self.take(Image, topic, self.camera_node, lambda msg, _: callback(msg), qos_profile_sensor_data)
@@ -153,7 +159,7 @@ class ActorNode(Node):
         """If an episode runs and for a second no goal ran and no frame to act on came (this
         actor was restarted mid-episode, the episode's first frame beat its start event, or
         the executor refused the last goal), ask the executor for a fresh frame; act."""
-        stalled = self.running and not self.in_flight and time.monotonic() - self.last_progress_s > FRESH_FRAME_AFTER_S
+        stalled = self.running and not self.goals.in_flight and time.monotonic() - self.last_progress_s > FRESH_FRAME_AFTER_S
         if stalled and self.frames.actable() is None and self.capture_client.service_is_ready():
             self.last_progress_s = time.monotonic()
             self.capture_client.call_async(Trigger.Request())
@@ -171,7 +177,10 @@ class ActorNode(Node):
             return
         self.diagnostics.count(f"{part}_images")
         self.camera.seen, self.frame_id = True, msg.header.frame_id  # (every image of the camera has its optical frame)
-        self.add_part(msg.header.stamp, part, array)
+        if part == "depth":
+            self.poses.depth_image((msg.header.stamp.sec, msg.header.stamp.nanosec), array)
+        if part in self.frames.parts:
+            self.add_part(msg.header.stamp, part, array)
 
     def on_poses(self, msg: ParcelPoses) -> None:
         try:
@@ -217,7 +226,7 @@ class ActorNode(Node):
         new frame comes once the arm is out of view: its goal waits at the executor while
         the arm finishes the last pick)."""
         key = self.frames.actable() if self.running else None
-        if key is None or (self.params["send_goals"] and not self.pick_client.server_is_ready()):
+        if key is None or (self.params["send_goals"] and not self.goals.client.server_is_ready()):
             return
         pixel = self.choose(key, self.frames.frames[key])
         if pixel is None:
@@ -225,26 +234,10 @@ class ActorNode(Node):
         self.frames.acted_on(key)
         stamped = Header(stamp=Time(sec=key[0], nanosec=key[1]), frame_id=self.frame_id)
         self.pick_pub.publish(PickPoint(header=stamped, row=int(pixel[0]), col=int(pixel[1])))
-        if not self.params["send_goals"]:
-            return
-        self.in_flight += 1
-        self.diagnostics.count("goals")
-        goal = ExecutePick.Goal(row=float(pixel[0]), col=float(pixel[1]))
-        goal.frame_stamp.sec, goal.frame_stamp.nanosec = key
-        self.pick_client.send_goal_async(goal).add_done_callback(self.on_goal_sent)
-
-    def on_goal_sent(self, future) -> None:
-        handle = future.result()
-        if not handle.accepted:
-            self.diagnostics.count("goals_refused_by_executor")
-            self.goal_ended("the executor refused the goal")
-            return
-        handle.get_result_async().add_done_callback(self.on_result)
-
-    def on_result(self, future) -> None:
-        self.goal_ended(future.result().result.message)
+        self.poses.picked(key, self.frame_id, (int(pixel[0]), int(pixel[1])), self.camera.intrinsics)
+        if self.params["send_goals"]:
+            self.goals.send(key, pixel)
 
     def goal_ended(self, message: str) -> None:
-        self.get_logger().debug(f"pick ended: {message}")
-        self.in_flight, self.last_progress_s = self.in_flight - 1, time.monotonic()
+        self.last_progress_s = time.monotonic()
         self.act()

@@ -6,7 +6,9 @@ camera's view) puts the copy into the executor's state and renders it, stamped w
 time the request gives (the executor's clock: simulated time under use_sim_time);
 ``camera/capture`` renders the latest state again under a later stamp (to look at: the
 executor picks only on the frames it asks for, and an actor asks it, through
-``capture_frame``). Each frame publishes, with one stamp: colour and depth (32FC1, metres; sensor-data QoS) and their
+``capture_frame``). Each frame publishes, with one stamp and under a depth-camera driver's
+names (pickcell_core.topics): colour (rgb8) and the depth aligned to it (``depth_encoding``:
+32FC1 metres, or 16UC1 millimetres as drivers send it; sensor-data QoS) and their
 camera_info, and for the scripted expert (simulation only) the segmentation and the true
 parcel poses. Ids are the executor's body ids. The camera owns the cell's image size
 (``obs_size``): its camera_info, published at start-up too and latched, is where the
@@ -24,20 +26,28 @@ from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
 from pickcell import runtime
-from pickcell.conversions import COMPRESSED_SUFFIX, camera_info_msg, compressed_msg, image_msg, pose_msg
+from pickcell.conversions import camera_info_msg, pose_msg
 from pickcell.diagnostics import Diagnostics
+from pickcell.images import COMPRESSED_SUFFIX, DEPTH_ENCODINGS, compressed_msg, depth_msg, image_msg
 from pickcell.params import FRAME_PREFIX, Param, declare_all
 from pickcell.qos import LATCHED_LAST
 from pickcell_core.sim.camera import RENDER_PATHS, Camera
 from pickcell_core.sim.constants import DEFAULT_OBS_SIZE_PX, MAX_OBS_SIZE_PX, MIN_OBS_SIZE_PX
 from pickcell_core.sim.frames import BASE_FRAME, CAMERA_FRAME
 from pickcell_core.sim.world import World
+from pickcell_core.topics import COLOR_INFO_TOPIC, COLOR_TOPIC, DEPTH_INFO_TOPIC, DEPTH_TOPIC, SEGMENTATION_TOPIC
 from pickcell_interfaces.msg import ParcelPoses
 from pickcell_interfaces.srv import RenderScene
 
 PARAMS = (
     Param("obs_size", DEFAULT_OBS_SIZE_PX, "Side of the square observation, pixels", MIN_OBS_SIZE_PX, MAX_OBS_SIZE_PX),
     Param("render_path", "fast", "fast: render the crop only; full: render 720x1280, crop, resize", choices=RENDER_PATHS),
+    Param(
+        "depth_encoding",
+        "32FC1",
+        "Depth image encoding: 32FC1 (metres) or 16UC1 (millimetres, 0: none, as drivers send it)",
+        choices=DEPTH_ENCODINGS,
+    ),
     Param("frame_id", CAMERA_FRAME, "Frame of the images (REP 103 optical frame), after frame_prefix"),
     Param("compressed", False, "Also send the colour image as PNG on camera/color/image_raw/compressed (for a trainer on another host)"),
     FRAME_PREFIX,
@@ -51,18 +61,19 @@ class CameraNode(Node):
         super().__init__("camera")
         p = declare_all(self, PARAMS)
         self.diagnostics = Diagnostics(self)
+        self.depth_encoding = p["depth_encoding"]
         self.frame_id, self.base_frame = p["frame_prefix"] + p["frame_id"], p["frame_prefix"] + BASE_FRAME
         self.world = World()  # the visual copy, never stepped
         self.camera = Camera(self.world.client_id, p["obs_size"], p["render_path"])
         self.episode: int | None = None
         self.last_stamp = Time()  # of the last frame published
-        self.color_pub = self.create_publisher(Image, "camera/color/image_raw", qos_profile_sensor_data)
-        compressed = "camera/color/image_raw" + COMPRESSED_SUFFIX
+        self.color_pub = self.create_publisher(Image, COLOR_TOPIC, qos_profile_sensor_data)
+        compressed = COLOR_TOPIC + COMPRESSED_SUFFIX
         self.compressed_pub = self.create_publisher(CompressedImage, compressed, qos_profile_sensor_data) if p["compressed"] else None
-        self.color_info_pub = self.create_publisher(CameraInfo, "camera/color/camera_info", LATCHED_LAST)
-        self.depth_pub = self.create_publisher(Image, "camera/depth/image_raw", qos_profile_sensor_data)
-        self.depth_info_pub = self.create_publisher(CameraInfo, "camera/depth/camera_info", LATCHED_LAST)
-        self.segmentation_pub = self.create_publisher(Image, "camera/segmentation/image_raw", qos_profile_sensor_data)
+        self.color_info_pub = self.create_publisher(CameraInfo, COLOR_INFO_TOPIC, LATCHED_LAST)
+        self.depth_pub = self.create_publisher(Image, DEPTH_TOPIC, qos_profile_sensor_data)
+        self.depth_info_pub = self.create_publisher(CameraInfo, DEPTH_INFO_TOPIC, LATCHED_LAST)
+        self.segmentation_pub = self.create_publisher(Image, SEGMENTATION_TOPIC, qos_profile_sensor_data)
         self.poses_pub = self.create_publisher(ParcelPoses, "parcel_poses", QoSProfile(depth=5))
         self.render_srv = self.create_service(RenderScene, "camera/render_scene", self.on_render_scene)
         self.capture_srv = self.create_service(Trigger, "camera/capture", self.on_capture)
@@ -133,7 +144,7 @@ class CameraNode(Node):
         self.color_pub.publish(image_msg(frame.rgb, "rgb8", header))
         if self.compressed_pub is not None:
             self.compressed_pub.publish(compressed_msg(frame.rgb, header))
-        self.depth_pub.publish(image_msg(frame.depth_m, "32FC1", header))
+        self.depth_pub.publish(depth_msg(frame.depth_m, self.depth_encoding, header))
         self.segmentation_pub.publish(image_msg(frame.segmentation, "32SC1", header))
         poses = ParcelPoses(header=Header(stamp=header.stamp, frame_id=self.base_frame))
         for body in self.world.parcels:

@@ -13,7 +13,7 @@ VIEWER = "view"  # the graph over the Foxglove WebSocket protocol (pickcell view
 PLAYER = "play"  # a recorded episode bag published as its cell did (pickcell play), in place of camera and executor
 GRAPH_NODES = ("trainer", "discriminator")  # once per graph (root namespace), while training
 IMAGE_TRANSPORTS = ("raw", "compressed")  # how the trainer takes colour frames: Image, or the camera's PNG CompressedImage
-FRAMED_NODES = ("executor", "camera", "policy")  # they send frame ids: a cell's are prefixed cell_i/ (parameter frame_prefix)
+FRAMED_NODES = ("executor", "camera", "expert", "policy")  # they send frame ids: a cell's are prefixed cell_i/ (parameter frame_prefix)
 RESPAWNS = 3  # the launch file starts a dead node again this many times, as `pickcell up --restarts` does by default
 
 

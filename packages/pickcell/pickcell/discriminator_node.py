@@ -14,8 +14,8 @@ from rclpy.node import Node
 from std_msgs.msg import String
 
 from pickcell import runtime
-from pickcell.conversions import image_array
 from pickcell.diagnostics import Diagnostics
+from pickcell.images import image_array
 from pickcell.params import WEIGHTS_DIR, Param, ParameterError, check_weights_path, declare_all, load_checkpoint_param, weights_folder
 from pickcell.qos import LATCHED, REQUESTS
 from pickcell_core.learning.device import DEVICES, resolve_device, set_threads

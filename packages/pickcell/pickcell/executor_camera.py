@@ -27,13 +27,15 @@ from rclpy.wait_for_message import wait_for_message
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import ColorRGBA
 
-from pickcell.conversions import camera_intrinsics, pose_msg, received_image
+from pickcell.conversions import camera_intrinsics, pose_msg
 from pickcell.diagnostics import Diagnostics
+from pickcell.images import DEPTH, received_image
 from pickcell.params import ParameterError, fix_use_sim_time
 from pickcell.qos import LATCHED_LAST
 from pickcell_core.frames_kept import Stamp, keep_newest
 from pickcell_core.sim.camera import Deprojector, Intrinsics
 from pickcell_core.sim.world import World
+from pickcell_core.topics import DEPTH_INFO_TOPIC, DEPTH_TOPIC
 from pickcell_interfaces.srv import RenderScene
 
 IO_NODE = "_executor_camera_io"  # the executor's helper node (hidden: a leading underscore)
@@ -61,7 +63,7 @@ def render_request(world: World, episode: int, stamp: Time) -> RenderScene.Reque
 def wait_for_intrinsics(node: Node, wait_s: float) -> Intrinsics:
     """The image size and intrinsics of the cell's camera, from its latched camera_info (read
     by the executor ``node``); ParameterError if none that makes sense comes within ``wait_s``."""
-    topic = node.resolve_topic_name("camera/depth/camera_info")
+    topic = node.resolve_topic_name(DEPTH_INFO_TOPIC)
     got, msg = wait_for_message(CameraInfo, node, topic, qos_profile=LATCHED_LAST, time_to_wait=wait_s)
     if not got:
         raise ParameterError(f"node 'executor': no camera_info on {topic} within {wait_s:.0f} s (is the camera of this cell running?)")
@@ -88,7 +90,7 @@ class CameraLink:
         self.io_node = Node(IO_NODE, context=node.context, cli_args=["--ros-args", "-r", f"__node:={IO_NODE}"])
         fix_use_sim_time(self.io_node)
         self.render_client = self.io_node.create_client(RenderScene, "camera/render_scene")
-        self.depth_sub = self.io_node.create_subscription(Image, "camera/depth/image_raw", self.on_depth, qos_profile_sensor_data)
+        self.depth_sub = self.io_node.create_subscription(Image, DEPTH_TOPIC, self.on_depth, qos_profile_sensor_data)
         self.io_executor = SingleThreadedExecutor(context=node.context)
         self.io_executor.add_node(self.io_node)
         self.io_thread = threading.Thread(target=self.spin, name="camera_io", daemon=True)
@@ -97,7 +99,7 @@ class CameraLink:
     def on_depth(self, msg: Image) -> None:
         """Keep the depth frames received last as robot-frame points, by stamp (the first one of a stamp)."""
         try:
-            depth = received_image(msg, "32FC1", self.size_px, self.now_ns())
+            depth = received_image(msg, DEPTH, self.size_px, self.now_ns())
         except ValueError as err:
             self.logger.error(f"dropped a depth image: {err}")
             self.diagnostics.refuse("depth", str(err))

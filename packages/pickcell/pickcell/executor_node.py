@@ -1,18 +1,19 @@
 """executor: owns the cell's physics world and runs pick attempts.
 
 Serves ``reset_scene`` (seed, mode; the failure rule is the ``failure`` parameter) and the ``execute_pick``
-action (goal: a pixel and the stamp of the frame it was chosen on). The pixel becomes a point through the
-depth image of that frame, which must be the frame the executor last had the camera render (a frame it did
-not ask for, from ``camera/capture`` or any other publisher, is not one to pick on); a goal for another
-frame, a pixel outside the image or NaN, or a goal after the episode's end is refused in the goal callback
-(logged, with a count) and nothing moves; one accepted for a frame that a pick has replaced since is aborted
-with outcome REJECTED. ``capture_frame`` has the camera render the world again (an actor started mid-episode
-asks for it). The image size and intrinsics are the camera's: read from its camera_info at start-up (waiting
-up to ``camera_wait_s``). Publishes ``joint_states`` (positions and velocities) and the arm's links on
-``tf`` at ``state_rate_hz`` of simulated time while the world moves (30 Hz: every 8 physics steps; 0: at
-each waypoint), ``tf_static`` (the fixed joints, base_link -> the camera's optical frame) and
-``robot_description`` (the URDF) latched, every ``pick_result``, and ``episode`` start/end events, and has
-the camera render the world (sent in the request) whenever the arm is out of its view.
+action (goal: a pixel of the frame it was chosen on, with that frame's stamp, a pose in the base frame, or
+both: ``pickcell.executor_goals``). The pixel becomes a point through the depth image of that frame, which
+must be the frame the executor last had the camera render (a frame it did not ask for is not one to pick
+on); a goal for another frame, a pixel outside the image or NaN, a pose out of view, or a goal after the
+episode's end is refused in the goal callback (logged, with a count) and nothing moves; one accepted for a
+frame that a pick has replaced since is aborted with outcome REJECTED. ``capture_frame`` has the camera
+render the world again (an actor started mid-episode asks for it). The image size and intrinsics are the
+camera's: read from its camera_info at start-up (waiting up to ``camera_wait_s``). Publishes
+``joint_states`` (positions and velocities) and the arm's links on ``tf`` at ``state_rate_hz`` of simulated
+time while the world moves (30 Hz: every 8 physics steps; 0: at each waypoint), ``tf_static`` (the fixed
+joints, base_link -> the camera's optical frame) and ``robot_description`` (the URDF) latched, every
+``pick_result``, and ``episode`` start/end events, and has the camera render the world (sent in the
+request) whenever the arm is out of its view.
 
 The world's simulated clock (pickcell_core.sim_time: its physics steps, plus one step for each reset and
 attempt) goes out on ``clock`` (the cell's own: /cell_i/clock; the graph remaps each cell node's /clock to
@@ -39,10 +40,10 @@ from pickcell.arm_state import ArmState
 from pickcell.conversions import OUTCOME_CODES
 from pickcell.diagnostics import Diagnostics
 from pickcell.executor_camera import CameraLink, render_request, stamp_key, wait_for_intrinsics
+from pickcell.executor_goals import goal_check, goal_text
 from pickcell.executor_messages import action_result, episode_msg, result_msg
 from pickcell.params import FRAME_PREFIX, Param, declare_all
 from pickcell.qos import CLOCK, LATCHED, REQUESTS, RESULTS
-from pickcell_core.goals import frame_refusal, goal_refusal
 from pickcell_core.sim import constants as C
 from pickcell_core.sim.camera import Deprojector
 from pickcell_core.sim.cell import PickingCell
@@ -135,13 +136,13 @@ class ExecutorNode(Node):
     def on_goal(self, goal: ExecutePick.Goal) -> GoalResponse:
         """Refuse a goal that cannot run now (bad pixel, not on the latest frame, no episode),
         logged with the count so far; accept the others."""
-        reason = self.refusal(goal, depth_needed=False)
+        reason = self.refusal(goal, depth_needed=False)[1]
         if not reason:
             self.diagnostics.count("goals")
             return GoalResponse.ACCEPT
-        self.diagnostics.refuse("goal", f"({goal.row}, {goal.col}): {reason}")
+        self.diagnostics.refuse("goal", f"{goal_text(goal)}: {reason}")
         refused = self.diagnostics.health.refused["goal"]
-        self.get_logger().warning(f"refused goal ({goal.row}, {goal.col}) [{refused} refused]: {reason}")
+        self.get_logger().warning(f"refused goal {goal_text(goal)} [{refused} refused]: {reason}")
         return GoalResponse.REJECT
 
     def on_execute(self, goal_handle) -> ExecutePick.Result:
@@ -151,11 +152,11 @@ class ExecutorNode(Node):
             self.camera.wait_rendered()  # the frame of the world as it is now
             if self.camera.latest == stamp_key(goal.frame_stamp):
                 self.camera.wait_depth(stamp_key(goal.frame_stamp))  # its depth image may still be on its way to us
-            reason = self.refusal(goal)
+            (pixel, position), reason = self.refusal(goal)
             if reason:
                 goal_handle.abort()
-                self.get_logger().warning(f"rejected goal ({goal.row}, {goal.col}): {reason}")
-                self.diagnostics.refuse("goal", f"({goal.row}, {goal.col}): {reason}")
+                self.get_logger().warning(f"rejected goal {goal_text(goal)}: {reason}")
+                self.diagnostics.refuse("goal", f"{goal_text(goal)}: {reason}")
                 return action_result(self.cell, PickResult.REJECTED, math.nan, -1, reason)
 
             def feedback(waypoint: str) -> None:
@@ -169,7 +170,7 @@ class ExecutorNode(Node):
             last = may_be_last_attempt(len(self.cell.episode.attempts), len(self.cell.world.parcels))
             xyz = self.camera.depth_frames[stamp_key(goal.frame_stamp)]
             self.clock.change()
-            attempt = self.cell.pick((int(goal.row), int(goal.col)), feedback, xyz, None if last else self.capture)
+            attempt = self.cell.pick(pixel, feedback, xyz, None if last else self.capture, position)
             self.arm.publish(self.now())
             self.result_pub.publish(result_msg(self.cell, attempt, self.episode_counter, goal.frame_stamp, self.header()))
             if self.cell.done:
@@ -180,17 +181,9 @@ class ExecutorNode(Node):
         r = attempt.result
         return action_result(self.cell, OUTCOME_CODES[r.outcome.value], r.accuracy_error_m, r.parcel_id, r.outcome.value)
 
-    def refusal(self, goal: ExecutePick.Goal, depth_needed: bool = True) -> str:
-        """Why this goal cannot run now ('' if it can; pickcell_core.goals); ``depth_needed``: its
-        depth image must be in (when it runs; when it comes in, the image may still be on its way)."""
-        episode = self.cell.episode
-        attempts = None if episode is None else len(episode.attempts)
-        reason = goal_refusal(goal.row, goal.col, self.obs_size, attempts, episode is not None and self.cell.done)
-        if reason:
-            return reason
-        self.camera.wait_rendered()  # the latest frame's stamp may be on its way
-        chosen_on = stamp_key(goal.frame_stamp)
-        return frame_refusal(chosen_on, self.camera.latest, not depth_needed or chosen_on in self.camera.depth_frames)
+    def refusal(self, goal: ExecutePick.Goal, depth_needed: bool = True) -> tuple[tuple, str]:
+        """((pixel, pose position or None), why the goal cannot run now: '' if it can)."""
+        return goal_check(goal, self.cell, self.camera, self.prefix + BASE_FRAME, depth_needed)
 
     def on_capture_frame(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         """Have the camera render the world again: a frame to choose the next pick on."""

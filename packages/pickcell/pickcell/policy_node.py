@@ -13,7 +13,7 @@ refusal is counted and logged (rate-limited, with a summary of the counts).
 
 ``mask`` (fixed at start-up) says which pixels it may pick: ``none`` (every pixel) or
 ``workspace`` (those whose point, deprojected from the frame's depth,
-``camera/depth/image_raw``, with the camera_info's intrinsics, lies in the safety workspace:
+``camera/aligned_depth_to_color/image_raw``, with the camera_info's intrinsics, lies in the safety workspace:
 learning/mask.py; a pixel without a finite depth is out); empty, the start-up checkpoint's
 (its meta ``mask``; none if it has none, or with no checkpoint). With ``workspace`` it waits
 for each frame's depth too, and every pick, greedy or exploring, lies in the mask; weights
@@ -34,9 +34,8 @@ from std_msgs.msg import Header, String
 
 from pickcell import runtime
 from pickcell.actor import ACTOR_PARAMS, ActorNode
-from pickcell.conversions import image_msg
+from pickcell.images import image_msg
 from pickcell.params import (
-    FRAME_PREFIX,
     WEIGHTS_DIR,
     Param,
     ParameterError,
@@ -77,7 +76,6 @@ PARAMS = (
     ),
     Param("device", "cpu", "Where the network runs (auto: CUDA when present)", choices=DEVICES),
     Param("frame_id", CAMERA_FRAME, "Frame of the Q-map image (the observation's), after frame_prefix"),
-    FRAME_PREFIX,
     WEIGHTS_KEY,
     Param("weights_budget_mb", 256, "Bytes of weights_data contents whose chunks are still coming, all together, MiB", 1, 1024),
     Param("weights_expiry_s", 30.0, "A weights_data content with no new chunk for this long is dropped, s", 0.1, 3600.0),

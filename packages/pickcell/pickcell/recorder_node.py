@@ -39,10 +39,11 @@ from pickcell.diagnostics import Diagnostics
 from pickcell.params import Param, ParameterError, declare_all
 from pickcell.qos import LATCHED, RESULTS_LIVE, like_publishers
 from pickcell_core.data.bags import BagWriter, pickcell_typestore, unused_path
+from pickcell_core.topics import COLOR_INFO_TOPIC, COLOR_TOPIC
 from pickcell_interfaces.msg import EpisodeEvent, PickResult
 
 EPISODE_TYPES = ("pickcell_interfaces/msg/EpisodeEvent", "pickcell_interfaces/msg/PickResult")  # of one episode, never repeated
-RECORDED_TOPICS = ("camera/color/image_raw", "camera/color/camera_info", "pick_result", "episode")  # the default
+RECORDED_TOPICS = (COLOR_TOPIC, COLOR_INFO_TOPIC, "pick_result", "episode")  # the default
 # --record-all: also what a viewer (Foxglove, RViz) needs to show the arm moving and the image placed
 VIEWER_TOPICS = ("joint_states", "tf", "tf_static", "robot_description", "clock")
 PARAMS = (

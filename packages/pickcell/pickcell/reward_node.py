@@ -17,8 +17,9 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 
 from pickcell import runtime
-from pickcell.conversions import OUTCOME_NAMES, image_array
+from pickcell.conversions import OUTCOME_NAMES
 from pickcell.diagnostics import Diagnostics
+from pickcell.images import image_array
 from pickcell.params import Param, declare_all
 from pickcell.qos import REQUESTS
 from pickcell_core.learning.style import shaped_reward, style_reward

@@ -17,11 +17,12 @@ from rclpy.task import Future
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 from std_msgs.msg import String
 
-from pickcell.conversions import COMPRESSED_SUFFIX
+from pickcell.images import COMPRESSED_SUFFIX
 from pickcell.qos import LATCHED, LATCHED_LAST, RESULTS_TAKEN
 from pickcell.senders import only_from, sender_subscription
 from pickcell_core.learning.cell_stream import CellStream
 from pickcell_core.refusals import Refusal
+from pickcell_core.topics import COLOR_INFO_TOPIC, COLOR_TOPIC
 from pickcell_interfaces.msg import EpisodeEvent, PickResult
 from pickcell_interfaces.srv import ComputeReward, ResetScene
 
@@ -31,9 +32,9 @@ FIND_CELLS_S = 1.0  # how often the graph is looked through for cells that joine
 RETRY_DROPPED_S = 60.0  # a candidate cell that was dropped is tried again after this long
 # The topics a cell's transitions come from and the node of the cell that alone may publish each.
 OWN_PUBLISHERS = {
-    "camera/color/image_raw": "camera",
-    "camera/color/image_raw" + COMPRESSED_SUFFIX: "camera",
-    "camera/color/camera_info": "camera",
+    COLOR_TOPIC: "camera",
+    COLOR_TOPIC + COMPRESSED_SUFFIX: "camera",
+    COLOR_INFO_TOPIC: "camera",
     "pick_result": "executor",
     "episode": "executor",
 }
@@ -74,10 +75,10 @@ class CellRoster:
             self.create_publisher(String, f"{ns}/policy/weights", LATCHED),
         )
         compressed = self.p["image_transport"] == "compressed"
-        frames = "camera/color/image_raw" + (COMPRESSED_SUFFIX if compressed else "")
+        frames = COLOR_TOPIC + (COMPRESSED_SUFFIX if compressed else "")
         streams = (
             (frames, CompressedImage if compressed else Image, self.on_frame, self.frames_qos),
-            ("camera/color/camera_info", CameraInfo, self.on_camera_info, LATCHED_LAST),
+            (COLOR_INFO_TOPIC, CameraInfo, self.on_camera_info, LATCHED_LAST),
             ("pick_result", PickResult, self.on_result, RESULTS_TAKEN),
             ("episode", EpisodeEvent, self.on_episode, LATCHED),
         )
@@ -124,7 +125,7 @@ class CellRoster:
 
     def publishes_like_a_cell(self, ns: str) -> bool:
         """``ns``'s camera_info comes from its camera node and its episode events from its executor."""
-        for topic in ("camera/color/camera_info", "episode"):
+        for topic in (COLOR_INFO_TOPIC, "episode"):
             nodes = {f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in self.get_publishers_info_by_topic(f"{ns}/{topic}")}
             if f"{ns}/{OWN_PUBLISHERS[topic]}" not in nodes:
                 return False

@@ -24,8 +24,9 @@ from std_msgs.msg import String
 from tqdm import tqdm
 
 from pickcell import runtime
-from pickcell.conversions import OUTCOME_NAMES, check_stamp, compressed_array, received_image
+from pickcell.conversions import OUTCOME_NAMES, check_stamp
 from pickcell.diagnostics import Diagnostics
+from pickcell.images import compressed_array, received_image
 from pickcell.params import ParameterError, declare_all
 from pickcell.qos import LATCHED
 from pickcell.senders import Publishers, SenderExecutor, participant

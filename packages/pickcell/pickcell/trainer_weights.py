@@ -11,7 +11,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from std_msgs.msg import Header, String
 
-from pickcell.conversions import image_msg
+from pickcell.images import image_msg
 from pickcell.trainer_cells import CellLinks
 from pickcell.weights import weights_messages
 from pickcell_core.learning import checkpoint

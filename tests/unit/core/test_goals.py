@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
-from pickcell_core.goals import frame_refusal, goal_refusal, stamp_text
+from pickcell_core.goals import NO_PIXEL, agreement_refusal, frame_refusal, goal_refusal, pose_pixel, stamp_text
+from pickcell_core.sim.camera import Deprojector, observation_intrinsics
 
 SIZE_PX = 64
 
@@ -51,3 +53,21 @@ def test_a_goal_that_runs_needs_its_frames_depth_image():
 
 def test_stamps_read_as_seconds_with_nine_digits_of_nanoseconds():
     assert stamp_text((7, 42)) == "7.000000042" and stamp_text((0, 999_999_999)) == "0.999999999"
+
+
+def test_a_pose_goal_needs_no_pixel_and_a_goal_with_neither_is_refused():
+    assert goal_refusal(NO_PIXEL, NO_PIXEL, SIZE_PX, attempts=0, done=False, has_pose=True) == ""
+    assert "a goal needs a pixel or a pose" in goal_refusal(NO_PIXEL, NO_PIXEL, SIZE_PX, attempts=0, done=False)
+    assert "pick row = -1.0 is not a pixel" in goal_refusal(NO_PIXEL, 3.0, SIZE_PX, attempts=0, done=False, has_pose=True)
+
+
+def test_a_pose_picks_the_pixel_it_projects_to_and_must_be_in_view_and_agree_with_a_given_pixel():
+    deproject = Deprojector(observation_intrinsics(SIZE_PX))
+    point = deproject.pixel_xyz(20, 41, 1.7)
+    assert pose_pixel(deproject, point) == ((20, 41), "")
+    behind = deproject.position_m - (point - deproject.position_m)
+    assert pose_pixel(deproject, behind)[0] is None and "not in the camera's view" in pose_pixel(deproject, behind)[1]
+    assert pose_pixel(deproject, point + np.array((0.0, -5.0, 0.0)))[0] is None  # far to the side
+    assert agreement_refusal((20, 41), point + np.array((0.0, 0.0, 0.009)), point) == ""
+    assert "disagree: its point is 0.020 m from the pose" in agreement_refusal((20, 41), point + np.array((0.0, 0.02, 0.0)), point)
+    assert "disagree" in agreement_refusal((20, 41), point * math.nan, point)  # a pixel without depth

@@ -12,7 +12,8 @@ from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Pose
 from std_msgs.msg import Header
 
-from pickcell.conversions import check_stamp, compressed_array, compressed_msg, parcel_poses, pose_msg
+from pickcell.conversions import check_stamp, parcel_poses, pose_msg
+from pickcell.images import compressed_array, compressed_msg, depth_array_m, depth_msg, image_msg
 from pickcell_interfaces.msg import ParcelPoses
 
 NOW_NS = 1_700_000_000 * 10**9
@@ -35,7 +36,7 @@ def test_parcel_poses_must_match_their_ids_be_finite_and_unit():
         "2 ids and 1 poses": ParcelPoses(ids=[1, 2], poses=[Pose()]),
         "distinct": ParcelPoses(ids=[1, 1], poses=[pose_msg((1.0, 0.0, 0.5), (0.0, 0.0, 0.0, 1.0))] * 2),
         "not finite": ParcelPoses(ids=[1], poses=[nan]),
-        "not a unit quaternion": ParcelPoses(ids=[1], poses=[pose_msg((1.0, 0.0, 0.5), (0.0, 0.0, 0.0, 2.0))]),
+        "has no unit quaternion": ParcelPoses(ids=[1], poses=[pose_msg((1.0, 0.0, 0.5), (0.0, 0.0, 0.0, 2.0))]),
     }
     for reason, msg in cases.items():
         with pytest.raises(ValueError, match=reason):
@@ -97,3 +98,18 @@ def test_png_frames_carry_the_same_pixels_and_anything_else_is_refused_before_de
     msg.data = bytes(forged)
     with pytest.raises(ValueError, match=f"inflate to {64 * (1 + 3 * 64) + 1} bytes"):
         compressed_array(msg, 64)
+
+
+def test_depth_goes_as_metres_or_driver_millimetres_and_reads_back_in_metres():
+    depth_m = np.array([[0.25, 1.2345], [np.nan, 70.0]], np.float32)
+    as_float = depth_array_m(depth_msg(depth_m, "32FC1", Header()), 2)
+    assert np.array_equal(as_float, depth_m, equal_nan=True)
+    mm = depth_msg(depth_m, "16UC1", Header())
+    assert mm.encoding == "16UC1" and mm.step == 4 and len(mm.data) == 8
+    back = depth_array_m(mm, 2)
+    assert back.dtype == np.float32 and abs(back[0, 1] - 1.2345) <= 0.0005 + 1e-6 and back[0, 0] == 0.25
+    assert math.isnan(back[1, 0]) and back[1, 1] == 65.535  # 0: no depth; beyond 65.535 m: the largest value
+    with pytest.raises(ValueError, match="expected one of 32FC1, 16UC1"):
+        depth_array_m(image_msg(np.zeros((2, 2, 3), np.uint8), "rgb8", Header()), 2)
+    with pytest.raises(ValueError, match="is not one of"):
+        depth_msg(depth_m, "mono16", Header())

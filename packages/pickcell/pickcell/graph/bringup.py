@@ -25,6 +25,7 @@ from pickcell.recorder_node import RECORDED_TOPICS
 from pickcell_core.data.bags import closed_tries
 from pickcell_core.episode import summary
 from pickcell_core.sim import constants as C
+from pickcell_core.topics import COLOR_TOPIC
 from pickcell_interfaces.msg import EpisodeEvent, PickResult
 from pickcell_interfaces.srv import ResetScene
 
@@ -166,7 +167,7 @@ def wait_for_cells(driver: Driver, graph: Graph) -> None:
     """Until every cell's reset service answers and its actor (and recorder) subscribe."""
     for c, client in enumerate(driver.reset_clients):
         wait_until(driver, graph, client.service_is_ready, READY_TIMEOUT_S, f"/cell_{c}/reset_scene")
-        wanted = {"camera/color/image_raw": {graph.actor}}
+        wanted = {COLOR_TOPIC: {graph.actor}}
         if graph.record_dir is not None:
             for topic in graph.record_topics or RECORDED_TOPICS:
                 wanted.setdefault(topic, set()).add("recorder")

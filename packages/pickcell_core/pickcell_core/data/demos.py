@@ -25,8 +25,8 @@ from rosbags.rosbag2 import ReaderError
 from rosbags.serde import SerdeError
 
 from pickcell_core.data.bags import is_complete, is_repair_leftover
+from pickcell_core.topics import COLOR_TOPIC
 
-COLOR_TOPIC = "camera/color/image_raw"
 RESULT_TOPIC = "pick_result"
 
 

@@ -25,10 +25,10 @@ from rosbags.rosbag2 import Reader
 from rosbags.typesys.store import Typestore
 
 from pickcell_core.data.bags import EPISODE_EVENT, is_complete
+from pickcell_core.topics import COLOR_INFO_TOPIC, COLOR_TOPIC, DEPTH_INFO_TOPIC
 
 PACES = ("recorded", "consumer")
-LATCHED_TOPICS = ("camera/color/camera_info", "camera/depth/camera_info", "tf_static", "robot_description")
-COLOR_TOPIC = "camera/color/image_raw"
+LATCHED_TOPICS = (COLOR_INFO_TOPIC, DEPTH_INFO_TOPIC, "tf_static", "robot_description")
 EPISODE_TOPIC = "episode"
 NOT_PLAYED = ("pick_result",)
 EVENT_GAP_S = 0.2  # the executor's answers: what a consumer does is compared with them, not fed them

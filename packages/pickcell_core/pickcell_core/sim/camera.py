@@ -95,11 +95,13 @@ class Frame:
 
 
 class Deprojector:
-    """Turns a depth image into robot-frame points with one matrix product (no pixel loop)."""
+    """Turns a depth image into robot-frame points with one matrix product (no pixel loop).
+    The camera's pose in the robot frame (position_m, R mapping optical to robot) is the
+    simulator's unless given (e.g. read from tf_static)."""
 
-    def __init__(self, intrinsics: Intrinsics) -> None:
+    def __init__(self, intrinsics: Intrinsics, pose: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         self.intrinsics = intrinsics
-        self.position_m, self.rotation = camera_pose()
+        self.position_m, self.rotation = camera_pose() if pose is None else (np.asarray(pose[0], float), np.asarray(pose[1], float))
         rows, cols = np.mgrid[0 : intrinsics.height_px, 0 : intrinsics.width_px]
         rays = np.stack(
             [(cols - intrinsics.cx_px) / intrinsics.fx_px, (rows - intrinsics.cy_px) / intrinsics.fy_px, np.ones_like(rows, float)],

@@ -126,6 +126,7 @@ class PickingCell:
         on_waypoint: Callable[[str], None] | None = None,
         xyz_m: np.ndarray | None = None,
         on_view_clear: Callable[[], None] | None = None,
+        point_m: np.ndarray | None = None,
     ) -> Attempt:
         """Attempt the pick at ``pixel`` (row, col). The point comes from ``xyz_m``, the
         robot-frame points of the frame the pixel was chosen on (default: the cell's own
@@ -133,7 +134,8 @@ class PickingCell:
         ``on_view_clear`` is called once the next frame can be taken (at the drop pose, see
         PickPrimitive.execute, or after the attempt and the failure rule): the camera node
         renders then, during the rest of the motion where it can. A failure that comes after
-        the view was cleared changes the wall under ``discard``: the view is cleared again."""
+        the view was cleared changes the wall under ``discard``: the view is cleared again.
+        ``point_m``: the point to pick at instead of the pixel's (a pose goal's position)."""
         ep = self._require_episode()
         row, col = validate_pixel(pixel, self.obs_size_px)
         if self.done:
@@ -141,7 +143,7 @@ class PickingCell:
         own_frame = xyz_m is None
         if own_frame and self.frame is None:
             raise RuntimeError("no frame to pick on: reset with capture, or pass xyz_m")
-        point = (self.frame.xyz_m if own_frame else xyz_m)[row, col].astype(float)
+        point = (self.frame.xyz_m if own_frame else xyz_m)[row, col].astype(float) if point_m is None else np.asarray(point_m, float)
 
         def view_clear() -> None:
             if own_frame:

@@ -71,3 +71,43 @@ def compose(transforms: list[Transform], child: str) -> tuple[np.ndarray, np.nda
         pos, quat = pb.multiplyTransforms(p_pos, p_quat, pos, quat)
         child = parent
     return np.array(pos), np.array(quat)
+
+
+def transform_between(transforms: list[Transform], child: str, parent: str) -> tuple[np.ndarray, np.ndarray] | None:
+    """(position_m, 3x3 rotation) of ``child``'s frame in ``parent``'s through the tree
+    ``transforms`` (each child's last transform counts); None if the two are not in one tree
+    (or the transforms loop, as a peer's might)."""
+    parents = {c: (p, pos, quat) for p, c, pos, quat in transforms}
+
+    def to_root(frame: str) -> tuple[str, tuple, tuple] | None:
+        pos, quat, seen = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0), {frame}
+        while frame in parents:
+            frame, p_pos, p_quat = parents[frame]
+            if frame in seen:
+                return None
+            seen.add(frame)
+            pos, quat = pb.multiplyTransforms(p_pos, p_quat, pos, quat)
+        return frame, pos, quat
+
+    ends = to_root(child), to_root(parent)
+    if ends[0] is None or ends[1] is None or ends[0][0] != ends[1][0]:
+        return None
+    pos, quat = pb.multiplyTransforms(*pb.invertTransform(ends[1][1], ends[1][2]), ends[0][1], ends[0][2])
+    return np.array(pos), np.array(pb.getMatrixFromQuaternion(quat)).reshape(3, 3)
+
+
+def quaternion_from_matrix(rotation: np.ndarray) -> tuple[float, float, float, float]:
+    """The unit quaternion (x, y, z, w) of a 3x3 rotation matrix (Shepperd's method)."""
+    m = np.asarray(rotation, float)
+    trace = m[0, 0] + m[1, 1] + m[2, 2]
+    if trace > 0.0:
+        s = 2.0 * np.sqrt(trace + 1.0)
+        q = ((m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s)
+    else:
+        i = int(np.argmax(np.diag(m)))
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = 2.0 * np.sqrt(1.0 + m[i, i] - m[j, j] - m[k, k])
+        q = [0.0, 0.0, 0.0, (m[k, j] - m[j, k]) / s]
+        q[i], q[j], q[k] = 0.25 * s, (m[j, i] + m[i, j]) / s, (m[k, i] + m[i, k]) / s
+    norm = float(np.linalg.norm(q))
+    return tuple(float(v) / norm for v in q)
