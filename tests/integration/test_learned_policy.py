@@ -14,6 +14,7 @@ import pytest
 import rclpy
 import torch
 from builtin_interfaces.msg import Time
+from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from rosbags.rosbag2 import Reader
@@ -26,7 +27,7 @@ from pickcell.images import image_array
 from pickcell.qos import LATCHED, RESULTS, WEIGHTS_DATA
 from pickcell.weights import weights_messages
 from pickcell_core.data.bags import BagWriter, pickcell_typestore, read_messages
-from pickcell_core.data.demos import COLOR_TOPIC, demonstrations, episode_bags, expert_observations, expert_pairs
+from pickcell_core.data.demos import demonstrations, episode_bags, expert_observations, expert_pairs
 from pickcell_core.episode import run_episode
 from pickcell_core.learning import checkpoint
 from pickcell_core.learning.dql import DQL, DQLConfig
@@ -34,7 +35,9 @@ from pickcell_core.learning.evaluate import EVAL_FIRST_SEED
 from pickcell_core.learning.mask import observation_mask
 from pickcell_core.learning.replay import ReplayBuffer
 from pickcell_core.learning.ursfo import URSfO, URSfOConfig
+from pickcell_core.sim.camera import Deprojector, observation_intrinsics
 from pickcell_core.sim.cell import PickingCell
+from pickcell_core.topics import COLOR_TOPIC, DEPTH_TOPIC
 from pickcell_interfaces.msg import PickPoint, PickResult, Weights
 from pickcell_interfaces.srv import ResetScene
 
@@ -79,6 +82,11 @@ def test_bc_policy_node_through_the_graph_beats_random_by_far_on_an_unseen_scene
     assert learned["seed"] == seed and learned["attempts"] >= 1
     # 42 against 10 here (AMD EPYC): a margin of 20 parcels, not just "more"
     assert learned["picked"] >= random["picked"] + 20, (learned["picked"], random["picked"])
+
+
+def _stamp(msg) -> tuple[int, int]:
+    """A message's header stamp, ordered."""
+    return msg.header.stamp.sec, msg.header.stamp.nanosec
 
 
 def _copy_checkpoint(src: Path, folder: Path) -> Path:
@@ -211,11 +219,13 @@ def test_policy_node_with_the_workspace_mask_picks_only_inside_the_workspace_on_
         def on_depth(msg: Image) -> None:
             depths[(msg.header.stamp.sec, msg.header.stamp.nanosec)] = image_array(msg, "32FC1", 64)
 
-        probe.create_subscription(Image, f"{NS}/camera/aligned_depth_to_color/image_raw", on_depth, qos_profile_sensor_data)
+        probe.create_subscription(Image, f"{NS}/{DEPTH_TOPIC}", on_depth, qos_profile_sensor_data)
+        poses: dict[tuple[int, int], PoseStamped] = {}  # frame stamp -> the policy's pick pose
+        posed = probe.create_subscription(PoseStamped, f"{NS}/policy/pick_pose", lambda m: poses.update({_stamp(m): m}), 100)
         reset = probe.create_client(ResetScene, f"{NS}/reset_scene")
         spin_until(
             probe,
-            lambda: reset.service_is_ready() and probe.count_publishers(f"{NS}/camera/aligned_depth_to_color/image_raw") >= 1,
+            lambda: reset.service_is_ready() and probe.count_publishers(f"{NS}/{DEPTH_TOPIC}") >= 1 and posed.get_publisher_count() >= 1,
             graph=g,
         )
         future = reset.call_async(ResetScene.Request(seed=EVAL_FIRST_SEED + 11, mode="side"))
@@ -229,6 +239,14 @@ def test_policy_node_with_the_workspace_mask_picks_only_inside_the_workspace_on_
         assert len(masked) >= 20 and all(inside for _, inside in masked), masked
         assert PickResult.OUT_OF_WORKSPACE not in [outcome for outcome, _ in masked], masked
         assert all(outcome == PickResult.OUT_OF_WORKSPACE for outcome, _ in unmasked), unmasked
+        # each pick also as a base-frame pose: the pixel's depth point (from tf_static, not the simulator)
+        deproject = Deprojector(observation_intrinsics(64))
+        for r in results:
+            key = (r.frame_stamp.sec, r.frame_stamp.nanosec)
+            if key in depths:
+                spin_until(probe, lambda k=key: k in poses, 10, g)
+                p = poses[key].pose.position
+                assert np.allclose([p.x, p.y, p.z], deproject.pixel_xyz(r.row, r.col, float(depths[key][r.row, r.col])), atol=1e-4)
         assert "mask: workspace (its parameter)" in g.find(0, "policy").log_path.read_text()
         spin_until(probe, lambda: "mask: workspace (the checkpoint's)" in other_log.read_text(), graph=g)
     finally:

@@ -29,7 +29,8 @@ from pickcell.diagnostics import Diagnostics
 from pickcell.params import Param, ParameterError, declare_all
 from pickcell.qos import LATCHED, LATCHED_LAST
 from pickcell_core.data.bags import pickcell_typestore
-from pickcell_core.data.playback import COLOR_TOPIC, EPISODE_TOPIC, LATCHED_TOPICS, NOT_PLAYED, PACES, Schedule, read_episode
+from pickcell_core.data.playback import EPISODE_TOPIC, LATCHED_TOPICS, NOT_PLAYED, PACES, Schedule, read_episode
+from pickcell_core.topics import COLOR_TOPIC
 from pickcell_interfaces.msg import PickPoint
 
 TICK_S = 0.005  # how often due messages are looked for
