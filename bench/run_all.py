@@ -16,6 +16,8 @@ each bench's figures there, not a measured whole run), longest last:
 - graph (≈ 2 min): bench_graph.py --episodes 5, as issues 3 and 20 measured the ratio.
 - graph_loaded (≈ 3.5 min): the same beside one busy-loop process per core, the second run
   that issue 20's must-show 8 asks for.
+- hops, hops_loaded (≈ 1 min each): bench_hops.py, where a graph pick's time goes (no
+  targets: render, choice, the serial start of the next goal, the pick), alone and loaded.
 - learning (≈ 5.5 min): bench_learning.py's defaults: the replay target is at 2x10^5
   transitions, and the updates at width 1.0 are the figures issue 19 quotes.
 - update (≈ 2 min): bench_update.py --rounds 3 --steps 2 (its default 12 x 5 takes ≈ 15 min
@@ -71,6 +73,8 @@ BENCHES = (
     Bench("expert_scores", "expert_scores.py", ("--seeds", "10")),
     Bench("graph", "bench_graph.py", ("--episodes", "5")),
     Bench("graph_loaded", "bench_graph.py", ("--episodes", "5"), busy_loops=True),
+    Bench("hops", "bench_hops.py"),
+    Bench("hops_loaded", "bench_hops.py", busy_loops=True),
     Bench("learning", "bench_learning.py"),
     Bench("update", "bench_update.py", ("--rounds", "3", "--steps", "2")),
     Bench("training", "bench_training.py", ("--steps", "250", "--rounds", "2", "--kinds", "in_process", "graph_2")),
@@ -108,6 +112,7 @@ TARGETS = (
     Target("graph", "same_picks", "all", None, "issue 3 must-show 1; README Node graph"),
     Target("graph_loaded", "ratio", "<=", 1.2, "issue 20 must-show 8 (a busy loop per core)"),
     Target("graph_loaded", "same_picks", "all", None, "issue 3 must-show 1"),
+    *(Target(name, hop) for name in ("hops", "hops_loaded") for hop in ("render", "choose", "late", "start", "pick")),
     Target("learning", "replay.nbytes", "<=", 2 * GB, "issue 4 (2e5 transitions in <= 2 GB)"),
     Target("learning", "replay.rss_growth_bytes", "<=", 2 * GB, "issue 4 (measured)"),
     Target("learning", "updates_per_s.64x64.batched"),

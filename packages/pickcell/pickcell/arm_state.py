@@ -9,10 +9,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pybullet as pb
 from builtin_interfaces.msg import Time
 from rclpy.node import Node
+from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Header, String
+from std_msgs.msg import String
 from tf2_msgs.msg import TFMessage
 
 from pickcell.conversions import tf_message
@@ -43,14 +45,32 @@ class ArmState:
         _, fixed = self.arm_tree.transforms(world.robot_id, world.client_id)
         for pub in tf_static_pubs:
             pub.publish(tf_message([*fixed, camera_transform()], stamp, prefix))
+        self.joints = JointState(name=list(ARM_JOINTS))  # refilled by each publish
+        self.links = tf_message(self.arm_tree.transforms(world.robot_id, world.client_id)[0], stamp, prefix)
 
     def publish(self, stamp: Time) -> None:
-        """The arm now: sensor_msgs/JointState (positions, velocities) and its links on tf, stamped ``stamp``."""
-        msg = JointState(header=Header(stamp=stamp), name=list(ARM_JOINTS))
-        msg.position = [float(q) for q in self.world.joint_positions()]
-        msg.velocity = [float(v) for v in self.world.joint_velocities()]
-        self.joint_pub.publish(msg)
+        """The arm now: sensor_msgs/JointState (positions, velocities) and its links on tf, stamped
+        ``stamp``. Up to 30 times a simulated second while the world moves, in the executor's
+        physics loop: only to topics something subscribes (as a camera driver sends no image to
+        nobody), the messages built once and refilled, tf serialised once for both its topics."""
+        if self.joint_pub.get_subscription_count():
+            self.publish_joints(stamp)
+        tf_pubs = [pub for pub in self.tf_pubs if pub.get_subscription_count()]
+        if not tf_pubs:
+            return
         moving, _ = self.arm_tree.transforms(self.world.robot_id, self.world.client_id)
-        links = tf_message(moving, stamp, self.prefix)
-        for pub in self.tf_pubs:
+        for t, (_, _, (x, y, z), (qx, qy, qz, qw)) in zip(self.links.transforms, moving, strict=True):
+            t.header.stamp = stamp
+            p, q = t.transform.translation, t.transform.rotation
+            p.x, p.y, p.z, q.x, q.y, q.z, q.w = float(x), float(y), float(z), float(qx), float(qy), float(qz), float(qw)
+        links = serialize_message(self.links)
+        for pub in tf_pubs:
             pub.publish(links)
+
+    def publish_joints(self, stamp: Time) -> None:
+        """sensor_msgs/JointState: the arm's joint positions and velocities now."""
+        states = pb.getJointStates(self.world.robot_id, self.world.arm_joints, physicsClientId=self.world.client_id)
+        self.joints.header.stamp = stamp
+        self.joints.position = [float(state[0]) for state in states]
+        self.joints.velocity = [float(state[1]) for state in states]
+        self.joint_pub.publish(self.joints)

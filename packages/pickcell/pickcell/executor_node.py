@@ -217,8 +217,10 @@ class ExecutorNode(Node):
         self.clock_pub.publish(Clock(clock=self.sim_time()))
 
     def on_physics(self) -> None:
-        """Every observe_every physics steps: the clock, and the arm's state at state_rate_hz."""
-        self.publish_clock()
+        """Every observe_every physics steps: the clock (if something takes it: the heartbeat and each
+        change send it regardless), and the arm's state at state_rate_hz."""
+        if self.clock_pub.get_subscription_count():
+            self.publish_clock()
         if self.state_rate_hz > 0:
             self.arm.publish(self.now())
 
