@@ -24,20 +24,22 @@ __all__ = ["free_domain_id"]  # the tests' domains, imported from here by the in
 BIN = Path(sys.executable).parent
 
 
-@pytest.fixture(scope="module")
-def graph(tmp_path_factory):
-    """One cell (executor, camera, reward, recorder, expert) in /cell_0 and a probe node."""
-    domain = free_domain_id()
-    g = processes.Graph(
-        cells=1, actor="expert", domain_id=domain, log_dir=tmp_path_factory.mktemp("logs"), record_dir=tmp_path_factory.mktemp("bags")
-    )
-    rclpy.init(args=None, domain_id=domain)
+def running_graph(g: processes.Graph):
+    """Start ``g`` with a probe node on its domain; yield (g, probe); stop both."""
+    rclpy.init(args=None, domain_id=g.domain_id)
     probe = Node("probe")
     g.start()
     yield g, probe
     g.stop()
     probe.destroy_node()
     rclpy.try_shutdown()
+
+
+@pytest.fixture(scope="module")
+def graph(tmp_path_factory):
+    """One cell (executor, camera, reward, recorder, expert) in /cell_0 and a probe node."""
+    logs, bags = tmp_path_factory.mktemp("logs"), tmp_path_factory.mktemp("bags")
+    yield from running_graph(processes.Graph(cells=1, actor="expert", domain_id=free_domain_id(), log_dir=logs, record_dir=bags))
 
 
 @pytest.fixture

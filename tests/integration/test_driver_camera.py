@@ -15,9 +15,7 @@ import signal
 
 import numpy as np
 import pytest
-import rclpy
 from geometry_msgs.msg import PoseStamped
-from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Image
 from visualization_msgs.msg import MarkerArray
@@ -33,7 +31,7 @@ from pickcell_core.sim.cell import PickingCell
 from pickcell_core.topics import COLOR_INFO_TOPIC, COLOR_TOPIC, DEPTH_INFO_TOPIC, DEPTH_TOPIC
 from pickcell_interfaces.msg import EpisodeEvent, ParcelPoses, PickResult
 
-from .conftest import free_domain_id, spin_until
+from .conftest import free_domain_id, running_graph, spin_until
 from .test_graph import NS, latest_frame_stamp, reset, send_goal
 
 DRIVER = "/camera/camera"  # realsense-ros 4.x: its node "camera" in namespace /camera
@@ -64,14 +62,8 @@ def surface_point(deproject: Deprojector, row: int, col: int, wall: ParcelPoses)
 def driver_graph(tmp_path_factory):
     domain = free_domain_id() + 18
     node_args = {"camera": [*REMAPS, "-p", "depth_encoding:=16UC1"], "executor": REMAPS, "expert": REMAPS}
-    g = processes.Graph(cells=1, actor="expert", domain_id=domain, log_dir=tmp_path_factory.mktemp("logs"), node_args=node_args)
-    rclpy.init(args=None, domain_id=domain)
-    probe = Node("probe")
-    g.start()
-    yield g, probe
-    g.stop()
-    probe.destroy_node()
-    rclpy.try_shutdown()
+    logs = tmp_path_factory.mktemp("logs")
+    yield from running_graph(processes.Graph(cells=1, actor="expert", domain_id=domain, log_dir=logs, node_args=node_args))
 
 
 def test_a_driver_named_16uc1_camera_gives_the_in_process_episode_and_every_pick_as_a_pose_within_2_mm(driver_graph):
