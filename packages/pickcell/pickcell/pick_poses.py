@@ -51,6 +51,7 @@ class PickPoses:
         self.depth: dict[Stamp, np.ndarray] = {}
         self.waiting: dict[Stamp, tuple[str, tuple[int, int], Intrinsics]] = {}  # stamp -> (camera frame, pixel, intrinsics)
         self.parcels: ParcelPoses | None = None  # the latest that checked out
+        self.deprojector: tuple[tuple, Deprojector] | None = None  # (intrinsics and camera pose it was built for, it)
         self.pose_pub = node.create_publisher(PoseStamped, "~/pick_pose", 10)
         self.marker_pub = node.create_publisher(MarkerArray, "~/markers", 10)
         node.create_subscription(TFMessage, "tf_static", self.on_tf_static, LATCHED)
@@ -95,7 +96,7 @@ class PickPoses:
             if camera is None:
                 continue  # its transform may be on its way: it waits (the newest KEPT)
             del self.waiting[stamp]
-            pose = pick_pose(Deprojector(intrinsics, camera), self.depth[stamp], row, col)
+            pose = pick_pose(self.deprojector_for(intrinsics, camera), self.depth[stamp], row, col)
             if pose is None:
                 self.diagnostics.count("picks_without_depth")
                 continue
@@ -104,6 +105,13 @@ class PickPoses:
             self.pose_pub.publish(PoseStamped(header=header, pose=pose_msg(*pose)))
             self.marker_pub.publish(self.markers(header, *pose))
             self.diagnostics.count("pick_poses")
+
+    def deprojector_for(self, intrinsics: Intrinsics, camera: tuple[np.ndarray, np.ndarray]) -> Deprojector:
+        """The deprojector of these intrinsics and camera pose: built again only when they change."""
+        key = (intrinsics, camera[0].tobytes(), camera[1].tobytes())
+        if self.deprojector is None or self.deprojector[0] != key:
+            self.deprojector = key, Deprojector(intrinsics, camera)
+        return self.deprojector[1]
 
     def markers(self, header: Header, position_m: np.ndarray, quat_xyzw: tuple) -> MarkerArray:
         """The pick as an arrow ending at its point, and the latest parcels as cubes (all others cleared)."""
