@@ -20,6 +20,7 @@ from sensor_msgs.msg import Image, JointState
 from std_msgs.msg import Header
 
 from pickcell.images import image_msg
+from pickcell.qos import LATCHED
 from pickcell_core.episode import run_episode
 from pickcell_core.sim.cell import PickingCell
 from pickcell_interfaces.action import ExecutePick
@@ -126,9 +127,12 @@ def test_a_cell_survives_a_fuzzing_client_and_then_scores_as_before(graph, twin_
     results: list[PickResult] = []
     events: list[EpisodeEvent] = []
     joints: list[JointState] = []
-    probe.create_subscription(PickResult, f"{NS}/pick_result", results.append, 100)
-    probe.create_subscription(EpisodeEvent, f"{NS}/episode", events.append, 10)
-    probe.create_subscription(JointState, f"{NS}/joint_states", joints.append, 100)
+    subs = [
+        probe.create_subscription(PickResult, f"{NS}/pick_result", results.append, 100),
+        probe.create_subscription(EpisodeEvent, f"{NS}/episode", events.append, LATCHED),  # the start is not lost to discovery
+        probe.create_subscription(JointState, f"{NS}/joint_states", joints.append, 100),
+    ]
+    spin_until(probe, lambda: all(s.get_publisher_count() >= 1 for s in subs), 60, g)
     os.kill(expert.popen.pid, signal.SIGSTOP)  # the actor must not act while the goals are bad
     try:
         episode = reset(probe, seed=SEED)
@@ -160,7 +164,8 @@ def test_a_cell_survives_a_fuzzing_client_and_then_scores_as_before(graph, twin_
         assert reward.log_path.read_text().count("refused a reward request") >= 250
 
         spin_until(probe, lambda: True)
-        assert not results and not joints and not events  # nothing moved, nothing started
+        assert not results and not joints  # nothing moved
+        assert not [e for e in events if e.episode > episode]  # nothing started (latched events of earlier episodes may come late)
         assert executor.log_path.read_text().count("refused goal (") >= 1200
         assert executor.log_path.read_text().count("refused reset (") >= 240
     finally:
