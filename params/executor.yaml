@@ -6,3 +6,4 @@
     capture_timeout_s: 10.0                 # wait this long for the camera's frame, s
     failure: discard                        # what a failed attempt does: discard (the last-generated parcel goes; the paper's code) or keep
     frame_prefix: ""                        # prefix of every frame id sent (pickcell up and the launch file give cell_i/)
+    autostart: true                         # configure and activate at start-up (false: wait unconfigured for a lifecycle manager; pickcell up passes false)

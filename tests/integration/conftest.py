@@ -9,6 +9,8 @@ from pathlib import Path
 import pytest
 import rclpy
 from domains import free_domain_id
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState, GetState
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -59,6 +61,38 @@ def spin_until(node: Node, condition, timeout_s: float = 60.0, graph=None) -> No
             graph.check()
         assert time.monotonic() < deadline, "timed out"
         rclpy.spin_once(node, timeout_sec=0.05)
+
+
+REACHED = {"configure": "inactive", "activate": "active", "deactivate": "inactive", "cleanup": "unconfigured"}
+
+
+def lifecycle(probe: Node, node: str, transition: str = "", graph=None) -> str:
+    """As ``ros2 lifecycle set NODE TRANSITION`` (change_state by label), then ``ros2
+    lifecycle get NODE``: the state ``node`` (a full name) is in. A request lost to a service
+    matched only now is sent again once get_state shows it did not arrive."""
+    change = probe.create_client(ChangeState, f"{node}/change_state")
+    get = probe.create_client(GetState, f"{node}/get_state")
+
+    def state() -> str:
+        for _ in range(30):  # a minute at most
+            asked, until = get.call_async(GetState.Request()), time.monotonic() + 2.0
+            spin_until(probe, lambda a=asked, u=until: a.done() or time.monotonic() > u, graph=graph)
+            if asked.done():
+                return asked.result().current_state.label
+        raise AssertionError(f"{node}: no answer from get_state")
+
+    spin_until(probe, lambda: change.service_is_ready() and get.service_is_ready(), graph=graph)
+    now = state()
+    for _ in range(3 if transition else 0):
+        if now == REACHED[transition]:
+            break
+        sent, until = change.call_async(ChangeState.Request(transition=Transition(label=transition))), time.monotonic() + 10
+        spin_until(probe, lambda s=sent, u=until: s.done() or time.monotonic() > u, 20, graph)
+        assert not sent.done() or sent.result().success, f"{node}: {transition} from {now} failed"
+        now = state()
+    probe.destroy_client(change)
+    probe.destroy_client(get)
+    return now
 
 
 def check_parameter_sets(probe: Node, node: str, runtime: set[str]) -> set[str]:

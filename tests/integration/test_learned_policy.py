@@ -8,6 +8,7 @@ import shutil
 import subprocess
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -41,7 +42,7 @@ from pickcell_core.topics import COLOR_TOPIC, DEPTH_TOPIC
 from pickcell_interfaces.msg import PickPoint, PickResult, Weights
 from pickcell_interfaces.srv import ResetScene
 
-from .conftest import BIN, check_parameter_sets, free_domain_id, spin_until
+from .conftest import BIN, check_parameter_sets, free_domain_id, lifecycle, spin_until
 
 pytestmark = pytest.mark.slow
 ROOT = Path(__file__).resolve().parents[2]
@@ -71,11 +72,26 @@ def bc_checkpoint(tmp_path_factory):
 
 
 def test_bc_policy_node_through_the_graph_beats_random_by_far_on_an_unseen_scene(bc_checkpoint, tmp_path):
-    seed = EVAL_FIRST_SEED + 7  # disjoint from the demonstration's seed 5
-    up = _run(
-        ["up", "--policy", "learned", "--checkpoint", str(bc_checkpoint[0]), "--seed", str(seed), "--json", "--log-dir", str(tmp_path)], 4
-    )
-    learned = json.loads(up.stdout.strip().splitlines()[-1])
+    """`pickcell up` with the BC checkpoint, its executor and policy managed: both brought to
+    active by the command (get_state, as `ros2 lifecycle get` asks), then the episode."""
+    seed, domain = EVAL_FIRST_SEED + 7, free_domain_id() + 4  # disjoint from the demonstration's seed 5
+    up = ["up", "--policy", "learned", "--checkpoint", str(bc_checkpoint[0]), "--seed", str(seed), "--json", "--log-dir", str(tmp_path)]
+    out, err = tmp_path / "up.out", tmp_path / "up.err"
+    with open(out, "w") as stdout, open(err, "w") as stderr:
+        cmd, env = [str(BIN / "pickcell"), *up, "--domain-id", str(domain)], processes.isolated_env(domain)
+        proc = subprocess.Popen(cmd, stdout=stdout, stderr=stderr, env=env)
+    alive = SimpleNamespace(check=lambda: proc.poll() is None or pytest.fail(f"pickcell up ended: {err.read_text()[-3000:]}"))
+    rclpy.init(args=None, domain_id=domain)
+    probe = Node("probe")
+    try:
+        states = {}
+        while set(states.values()) != {"active"}:  # each starts unconfigured; the command configures, then activates
+            states = {node: lifecycle(probe, f"{NS}/{node}", graph=alive) for node in ("executor", "policy")}
+    finally:
+        probe.destroy_node()
+        rclpy.try_shutdown()
+    assert proc.wait(timeout=900) == 0, out.read_text()[-2000:] + err.read_text()[-3000:]
+    learned = json.loads(out.read_text().strip().splitlines()[-1])
     cell = PickingCell()
     random = run_episode(cell, "random", seed, "side")
     cell.close()

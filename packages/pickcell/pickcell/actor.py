@@ -19,7 +19,6 @@ import functools
 import time
 
 from builtin_interfaces.msg import Time
-from rclpy.node import Node
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
@@ -29,8 +28,8 @@ from pickcell import runtime
 from pickcell.actor_goals import PickGoals
 from pickcell.cell_clock import CHECKING_CLOCK_TICKS
 from pickcell.conversions import camera_info_intrinsics, check_stamp, parcel_poses
-from pickcell.diagnostics import Diagnostics
 from pickcell.images import DEPTH, received_image
+from pickcell.managed import AUTOSTART, ManagedNode
 from pickcell.params import FRAME_PREFIX, Param, declare_all
 from pickcell.pick_poses import PickPoses
 from pickcell.qos import LATCHED, LATCHED_LAST
@@ -51,6 +50,7 @@ ACTOR_PARAMS = (
     Param("send_goals", True, "Send each pick to the executor (false: only publish it on ~/pick, e.g. acting on a played bag)"),
     Param("base_frame", BASE_FRAME, "Frame of the pick poses (the robot's base, REP 105), after frame_prefix"),
     FRAME_PREFIX,
+    AUTOSTART,
 )
 IMAGE_INPUTS = {
     "rgb": (COLOR_TOPIC, "rgb8"),
@@ -59,7 +59,7 @@ IMAGE_INPUTS = {
 }
 
 
-class ActorNode(Node):
+class ActorNode(ManagedNode):
     """Base of the expert and policy nodes: subclasses name their ``parts`` (more with
     ``take_part``), their parameters and ``choose`` (and may set up for, or refuse, a
     camera in ``use_camera``)."""
@@ -67,7 +67,6 @@ class ActorNode(Node):
     def __init__(self, name: str, parts: tuple[str, ...], params: tuple[Param, ...]) -> None:
         super().__init__(name)
         self.params = declare_all(self, params, CHECKING_CLOCK_TICKS)  # (its frames are checked against its clock)
-        self.diagnostics = Diagnostics(self)
         self.camera = ActorCamera()  # the intrinsics it acts with, from the camera's camera_info
         self.frames = ActorFrames()  # the parts of the newest frames, and which of them were acted on
         self.episode: EpisodeEvent | None = None
@@ -84,7 +83,7 @@ class ActorNode(Node):
         for part in parts:
             self.take_part(part)
         self.goals = PickGoals(self, self.diagnostics, self.goal_ended)
-        self.pick_pub = self.create_publisher(PickPoint, "~/pick", 10)
+        self.pick_pub = self.create_lifecycle_publisher(PickPoint, "~/pick", 10)
         self.frame_id = ""  # the colour images' (the camera's optical frame): the picks' frame
         self.capture_client = self.create_client(Trigger, "capture_frame")
         self.last_progress_s = 0.0  # when the episode began, a goal ended or a frame was asked for (monotonic)
@@ -134,6 +133,10 @@ class ActorNode(Node):
         act on them ('' if it can)."""
         return ""
 
+    def activate(self) -> None:
+        """Act on the newest frame at once (an episode may be running)."""
+        self.act()
+
     def on_camera_info(self, raw: bytes) -> None:
         """Take the image size and intrinsics of the camera (when they change between
         episodes: frames of the old size are forgotten); a camera_info that is no pinhole
@@ -160,7 +163,7 @@ class ActorNode(Node):
         actor was restarted mid-episode, the episode's first frame beat its start event, or
         the executor refused the last goal), ask the executor for a fresh frame; act."""
         stalled = self.running and not self.goals.in_flight and time.monotonic() - self.last_progress_s > FRESH_FRAME_AFTER_S
-        if stalled and self.frames.actable() is None and self.capture_client.service_is_ready():
+        if stalled and self.active and self.frames.actable() is None and self.capture_client.service_is_ready():
             self.last_progress_s = time.monotonic()
             self.capture_client.call_async(Trigger.Request())
         self.act()
@@ -207,7 +210,10 @@ class ActorNode(Node):
             self.refuse_input(topic, f"event {msg.event} is neither STARTED nor ENDED", "its executor")
             return
         else:
-            self.episode_from = participant(gid)
+            started = (msg.episode, msg.seed, participant(gid))
+            if not self.running or started != (self.episode.episode, self.episode.seed, self.episode_from):
+                self.goals.forget()  # a new start (a restarted executor's too): no goal of before is waited for
+            self.episode_from = started[2]
         self.episode, self.last_progress_s = msg, time.monotonic()
         self.act()
 
@@ -225,7 +231,7 @@ class ActorNode(Node):
         """Send a goal for the newest complete frame not acted on, while an episode runs (a
         new frame comes once the arm is out of view: its goal waits at the executor while
         the arm finishes the last pick)."""
-        key = self.frames.actable() if self.running else None
+        key = self.frames.actable() if self.running and self.active else None
         if key is None or (self.params["send_goals"] and not self.goals.client.server_is_ready()):
             return
         pixel = self.choose(key, self.frames.frames[key])

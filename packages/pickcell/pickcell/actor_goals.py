@@ -19,6 +19,7 @@ class PickGoals:
         self.client = ActionClient(node, ExecutePick, "execute_pick")
         self.diagnostics, self.ended, self.logger = diagnostics, ended, node.get_logger()
         self.in_flight = 0  # goals on their way or running
+        self.generation = 0  # goals sent before the last ``forget`` end uncounted
 
     def send(self, stamp: Stamp, pixel: tuple[int, int]) -> None:
         """A goal for ``pixel`` (row, col) of the frame of ``stamp``."""
@@ -26,17 +27,24 @@ class PickGoals:
         self.diagnostics.count("goals")
         goal = ExecutePick.Goal(row=float(pixel[0]), col=float(pixel[1]))
         goal.frame_stamp.sec, goal.frame_stamp.nanosec = stamp
-        self.client.send_goal_async(goal).add_done_callback(self.on_sent)
+        generation = self.generation
+        self.client.send_goal_async(goal).add_done_callback(lambda future: self.on_sent(future, generation))
 
-    def on_sent(self, future) -> None:
+    def forget(self) -> None:
+        """A new episode started: goals still in flight are of the last one (one sent to an
+        executor that died never ends), so none is waited for."""
+        self.in_flight, self.generation = 0, self.generation + 1
+
+    def on_sent(self, future, generation: int) -> None:
         handle = future.result()
         if not handle.accepted:
             self.diagnostics.count("goals_refused_by_executor")
-            self.end("the executor refused the goal")
+            self.end("the executor refused the goal", generation)
             return
-        handle.get_result_async().add_done_callback(lambda done: self.end(done.result().result.message))
+        handle.get_result_async().add_done_callback(lambda done: self.end(done.result().result.message, generation))
 
-    def end(self, message: str) -> None:
+    def end(self, message: str, generation: int) -> None:
         self.logger.debug(f"pick ended: {message}")
-        self.in_flight -= 1
+        if generation == self.generation:
+            self.in_flight -= 1
         self.ended(message)

@@ -14,6 +14,7 @@ PLAYER = "play"  # a recorded episode bag published as its cell did (pickcell pl
 GRAPH_NODES = ("trainer", "discriminator")  # once per graph (root namespace), while training
 IMAGE_TRANSPORTS = ("raw", "compressed")  # how the trainer takes colour frames: Image, or the camera's PNG CompressedImage
 FRAMED_NODES = ("executor", "camera", "expert", "policy")  # they send frame ids: a cell's are prefixed cell_i/ (parameter frame_prefix)
+MANAGED_NODES = ("executor", *ACTORS)  # lifecycle nodes: the commands that start a graph bring them to active
 RESPAWNS = 3  # the launch file starts a dead node again this many times, as `pickcell up --restarts` does by default
 
 

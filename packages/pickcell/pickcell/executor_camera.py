@@ -11,11 +11,15 @@ The depth frames received last are kept as robot-frame points, keyed by stamp (t
 of a stamp; the oldest to arrive goes first): the rendered one is among them. A render request's answer says the stamp of the
 frame it rendered; frames older than the newest request's show the world as it was before
 the last change (a failure under ``discard`` can change it again after a first render).
+A render request not answered within RENDER_RETRY_S goes again: one sent as the camera's service
+has just been matched (a restarted executor's first) can be lost, DDS giving a volatile reader
+that matches late nothing written before (seen under load: the episode then never had a frame).
 """
 
 from __future__ import annotations
 
 import threading
+import time
 from collections.abc import Callable
 
 import numpy as np
@@ -32,6 +36,7 @@ from pickcell.diagnostics import Diagnostics
 from pickcell.images import DEPTH, received_image
 from pickcell.params import ParameterError, fix_use_sim_time
 from pickcell.qos import LATCHED_LAST
+from pickcell.runtime import steady_timer
 from pickcell_core.frames_kept import Stamp, keep_newest
 from pickcell_core.sim.camera import Deprojector, Intrinsics
 from pickcell_core.sim.world import World
@@ -41,6 +46,7 @@ from pickcell_interfaces.srv import RenderScene
 IO_NODE = "_executor_camera_io"  # the executor's helper node (hidden: a leading underscore)
 DEPTH_FRAMES_KEPT = 4  # the depth frames received last (keyed by stamp): the rendered one is among them
 DEPTH_WAIT_S = 0.5  # how long a goal for the rendered frame waits for its depth image
+RENDER_RETRY_S = 2.0  # a render request unanswered this long is sent again (a render takes ~20 ms)
 
 
 def stamp_key(stamp: Time) -> Stamp:
@@ -76,28 +82,40 @@ def wait_for_intrinsics(node: Node, wait_s: float) -> Intrinsics:
 class CameraLink:
     """The executor's depth frames and render requests, on a hidden node spun by a thread."""
 
-    def __init__(
-        self, node: Node, diagnostics: Diagnostics, deprojector: Deprojector, size_px: int, now_ns: Callable[[], int], timeout_s: float
-    ) -> None:
-        self.logger, self.diagnostics = node.get_logger(), diagnostics
-        self.deprojector, self.size_px, self.now_ns, self.timeout_s = deprojector, size_px, now_ns, timeout_s
+    def __init__(self, node: Node, diagnostics: Diagnostics, now_ns: Callable[[], int], timeout_s: float) -> None:
+        self.logger, self.diagnostics, self.now_ns, self.timeout_s = node.get_logger(), diagnostics, now_ns, timeout_s
+        self.deprojector: Deprojector | None = None  # (use) of the camera's intrinsics: none, no depth frame is kept
+        self.size_px = 0
         self.frame_arrived = threading.Condition()
         self.depth_frames: dict[Stamp, np.ndarray] = {}  # stamp -> robot-frame points
         self.rendered = threading.Event()  # the camera has answered the last render request (none yet)
         self.rendered.set()
         self.render_requests = 0  # render requests sent
+        self.pending: tuple[RenderScene.Request, float] | None = None  # the last request and when it went (monotonic s)
+        self.lock = threading.Lock()  # (sent from the executor's thread, sent again from the camera side's)
         self.latest: Stamp | None = None  # the frame rendered after the last change: the one to pick on
         self.io_node = Node(IO_NODE, context=node.context, cli_args=["--ros-args", "-r", f"__node:={IO_NODE}"])
         fix_use_sim_time(self.io_node)
         self.render_client = self.io_node.create_client(RenderScene, "camera/render_scene")
         self.depth_sub = self.io_node.create_subscription(Image, DEPTH_TOPIC, self.on_depth, qos_profile_sensor_data)
+        steady_timer(self.io_node, RENDER_RETRY_S / 4, self.resend)
         self.io_executor = SingleThreadedExecutor(context=node.context)
         self.io_executor.add_node(self.io_node)
         self.io_thread = threading.Thread(target=self.spin, name="camera_io", daemon=True)
         self.io_thread.start()
 
+    def use(self, deprojector: Deprojector | None, size_px: int) -> None:
+        """Deproject the depth frames, of ``size_px`` images, with ``deprojector`` (the executor configured; None:
+        keep none, its world gone). The link itself lives as long as the executor: a render request soon after its
+        client was made can be lost (seen: an episode's first frame, when the link was made at configure)."""
+        with self.frame_arrived:
+            self.deprojector, self.size_px = deprojector, size_px
+            self.depth_frames.clear()
+
     def on_depth(self, msg: Image) -> None:
         """Keep the depth frames received last as robot-frame points, by stamp (the first one of a stamp)."""
+        if self.deprojector is None:
+            return
         try:
             depth = received_image(msg, DEPTH, self.size_px, self.now_ns())
         except ValueError as err:
@@ -128,10 +146,21 @@ class CameraLink:
 
     def send(self, request: RenderScene.Request) -> None:
         """Have the camera render, without waiting: its depth frame comes by topic."""
-        self.rendered.clear()
-        self.render_requests += 1
-        number = self.render_requests
+        with self.lock:
+            self.rendered.clear()
+            self.render_requests += 1
+            number, self.pending = self.render_requests, (request, time.monotonic())
         self.render_client.call_async(request).add_done_callback(lambda future: self.on_rendered(future, number))
+
+    def resend(self) -> None:
+        """Send the last render request again if it has had no answer for RENDER_RETRY_S."""
+        with self.lock:
+            if self.rendered.is_set() or self.pending is None or time.monotonic() - self.pending[1] < RENDER_RETRY_S:
+                return
+            number, self.pending = self.render_requests, (self.pending[0], time.monotonic())
+        self.logger.warning(f"render request {number} had no answer in {RENDER_RETRY_S} s: sent again")
+        self.diagnostics.count("render_requests_sent_again")
+        self.render_client.call_async(self.pending[0]).add_done_callback(lambda future: self.on_rendered(future, number))
 
     def on_rendered(self, future, number: int) -> None:
         """The camera's answer to render request ``number``: the first valid frame if it is the newest's."""

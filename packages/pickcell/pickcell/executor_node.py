@@ -7,13 +7,12 @@ must be the frame the executor last had the camera render (a frame it did not as
 on); a goal for another frame, a pixel outside the image or NaN, a pose out of view, or a goal after the
 episode's end is refused in the goal callback (logged, with a count) and nothing moves; one accepted for a
 frame that a pick has replaced since is aborted with outcome REJECTED. ``capture_frame`` has the camera
-render the world again (an actor started mid-episode asks for it). The image size and intrinsics are the
-camera's: read from its camera_info at start-up (waiting up to ``camera_wait_s``). Publishes
-``joint_states`` (positions and velocities) and the arm's links on ``tf`` at ``state_rate_hz`` of simulated
-time while the world moves (30 Hz: every 8 physics steps; 0: at each waypoint), ``tf_static`` (the fixed
-joints, base_link -> the camera's optical frame) and ``robot_description`` (the URDF) latched, every
-``pick_result``, and ``episode`` start/end events, and has the camera render the world (sent in the
-request) whenever the arm is out of its view.
+render the world again (an actor started mid-episode asks for it). Managed (``pickcell.managed``): configure builds the world
+on the camera's size and intrinsics (its camera_info, waited for up to ``camera_wait_s``); activate serves both and goals. Publishes
+``joint_states`` (positions and velocities) and the arm's links on ``tf`` at ``state_rate_hz`` of simulated time while
+the world moves (30 Hz: every 8 physics steps; 0: at each waypoint), ``tf_static`` (the fixed joints, base_link -> the
+camera's optical frame) and ``robot_description`` (the URDF) latched, every ``pick_result``, and ``episode`` start/end
+events, and has the camera render the world (sent in the request) whenever the arm is out of its view.
 
 The world's simulated clock (pickcell_core.sim_time: its physics steps, plus one step for each reset and
 attempt) goes out on ``clock`` (the cell's own: /cell_i/clock; the graph remaps each cell node's /clock to
@@ -29,7 +28,6 @@ import threading
 
 from builtin_interfaces.msg import Time
 from rclpy.action import ActionServer, GoalResponse
-from rclpy.node import Node
 from rclpy.time import Time as RosTime
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Header
@@ -38,10 +36,10 @@ from std_srvs.srv import Trigger
 from pickcell import runtime
 from pickcell.arm_state import ArmState
 from pickcell.conversions import OUTCOME_CODES
-from pickcell.diagnostics import Diagnostics
 from pickcell.executor_camera import CameraLink, render_request, stamp_key, wait_for_intrinsics
 from pickcell.executor_goals import goal_check, goal_text
 from pickcell.executor_messages import action_result, episode_msg, result_msg
+from pickcell.managed import AUTOSTART, ManagedNode
 from pickcell.params import FRAME_PREFIX, Param, declare_all
 from pickcell.qos import CLOCK, LATCHED, REQUESTS, RESULTS
 from pickcell_core.sim import constants as C
@@ -68,47 +66,54 @@ PARAMS = (
         "failure", DEFAULT_FAILURE, "What a failed attempt does: discard (the last-generated parcel goes) or keep", choices=FAILURE_RULES
     ),
     FRAME_PREFIX,
+    AUTOSTART,
 )
 RESULT_TIMEOUT_S = 30  # a finished goal's result stays this long for a client to fetch
 CLOCK_HEARTBEAT_S = 1.0  # the clock goes out at least this often (wall time), moving or not
 
 
-class ExecutorNode(Node):
+class ExecutorNode(ManagedNode):
     """The cell's world, its pick primitive and its episode bookkeeping."""
 
     def __init__(self) -> None:
         super().__init__("executor")
-        p = declare_all(self, PARAMS)
-        self.diagnostics = Diagnostics(self)
+        p = self.p = declare_all(self, PARAMS)
         self.capture_timeout_s, self.failure, self.prefix = p["capture_timeout_s"], p["failure"], p["frame_prefix"]
-        intrinsics = wait_for_intrinsics(self, p["camera_wait_s"])
-        self.obs_size = intrinsics.width_px
-        self.cell = PickingCell(self.obs_size, "fast")
-        self.episode_counter = 0
-        self.lock = threading.Lock()  # one reset or pick at a time
-        self.use_sim_time = bool(self.get_parameter("use_sim_time").value)
-        self.clock = SimClock()
-        self.clock_pub = self.create_publisher(Clock, "clock", CLOCK)
-        self.publish_clock()
-        runtime.steady_timer(self, CLOCK_HEARTBEAT_S, self.publish_clock)
-        self.arm = ArmState(self, self.cell.world, self.prefix, self.now())
-        self.state_rate_hz = p["state_rate_hz"]
-        self.cell.world.observer = self.on_physics
-        self.cell.world.observe_every = steps_between_states(self.state_rate_hz)
-        self.result_pub = self.create_publisher(PickResult, "pick_result", RESULTS)
-        self.episode_pub = self.create_publisher(EpisodeEvent, "episode", LATCHED)
-        self.reset_srv = self.create_service(ResetScene, "reset_scene", self.on_reset, qos_profile=REQUESTS)
-        self.capture_srv = self.create_service(Trigger, "capture_frame", self.on_capture_frame, qos_profile=REQUESTS)
-        # Finished goals are forgotten after RESULT_TIMEOUT_S (rclpy keeps them 15 min and
-        # sends every one in each status message, which slows every later goal); goals that
-        # cannot run are refused in the goal callback, so that they hold nothing.
+        self.state_rate_hz, self.episode_counter, self.cell = p["state_rate_hz"], 0, None  # (cell: configure's world; the count goes on)
+        self.lock, self.use_sim_time = threading.Lock(), bool(self.get_parameter("use_sim_time").value)  # (one reset or pick at a time)
+        self.camera = CameraLink(self, self.diagnostics, lambda: RosTime.from_msg(self.now()).nanoseconds, self.capture_timeout_s)
+        # Finished goals go after RESULT_TIMEOUT_S (rclpy's 15 min, each in every status message, slow later goals); on_goal refuses
         qos = {"goal_service_qos_profile": REQUESTS, "result_service_qos_profile": REQUESTS}
         self.action_server = ActionServer(
             self, ExecutePick, "execute_pick", self.on_execute, goal_callback=self.on_goal, result_timeout=RESULT_TIMEOUT_S, **qos
         )
-        deprojector, now_ns = Deprojector(intrinsics), lambda: RosTime.from_msg(self.now()).nanoseconds
-        self.camera = CameraLink(self, self.diagnostics, deprojector, self.obs_size, now_ns, self.capture_timeout_s)
-        self.get_logger().info("executor up: waiting for reset_scene")
+        self.start(p["autostart"])
+
+    def configure(self) -> None:
+        """The world, on the camera's image size; its clock, arm state, results and events."""
+        intrinsics = wait_for_intrinsics(self, self.p["camera_wait_s"])
+        self.obs_size, self.clock = intrinsics.width_px, SimClock()
+        self.cell = PickingCell(self.obs_size, "fast")
+        self.clock_pub = self.create_publisher(Clock, "clock", CLOCK)
+        self.publish_clock()
+        runtime.steady_timer(self, CLOCK_HEARTBEAT_S, self.publish_clock)
+        self.arm = ArmState(self, self.cell.world, self.prefix, self.now())
+        self.cell.world.observer, self.cell.world.observe_every = self.on_physics, steps_between_states(self.state_rate_hz)
+        self.result_pub = self.create_publisher(PickResult, "pick_result", RESULTS)
+        self.episode_pub = self.create_publisher(EpisodeEvent, "episode", LATCHED)
+        self.camera.use(Deprojector(intrinsics), self.obs_size)
+
+    def cleanup(self) -> None:
+        """Drop the world (and the depth frames of it)."""
+        self.camera.use(None, 0)
+        if self.cell is not None:
+            self.cell.close()
+        self.cell = None
+
+    def activate(self) -> None:
+        """Serve resets and fresh frames (and take goals: ``on_goal``)."""
+        self.create_service(ResetScene, "reset_scene", self.on_reset, qos_profile=REQUESTS)
+        self.create_service(Trigger, "capture_frame", self.on_capture_frame, qos_profile=REQUESTS)
 
     # --- inputs --------------------------------------------------------------------
     def on_reset(self, request: ResetScene.Request, response: ResetScene.Response) -> ResetScene.Response:
@@ -183,6 +188,8 @@ class ExecutorNode(Node):
 
     def refusal(self, goal: ExecutePick.Goal, depth_needed: bool = True) -> tuple[tuple, str]:
         """((pixel, pose position or None), why the goal cannot run now: '' if it can)."""
+        if not self.active:
+            return (None, None), f"the executor is {self.state_label()}: it takes goals once active"
         return goal_check(goal, self.cell, self.camera, self.prefix + BASE_FRAME, depth_needed)
 
     def on_capture_frame(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:

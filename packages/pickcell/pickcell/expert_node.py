@@ -23,6 +23,7 @@ class ExpertNode(ActorNode):
     def __init__(self) -> None:
         super().__init__("expert", ("rgb", "depth", "segmentation", "poses"), PARAMS)
         self.deprojector: Deprojector | None = None
+        self.start(self.params["autostart"])
 
     def use_camera(self, intrinsics: Intrinsics) -> str:
         self.deprojector = Deprojector(intrinsics)  # depth pixels -> robot-frame points with this camera's intrinsics

@@ -25,7 +25,6 @@ from __future__ import annotations
 import time
 from collections import Counter
 
-import cv2
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.qos import qos_profile_sensor_data
@@ -49,7 +48,7 @@ from pickcell.weights import CHUNK_BYTES, MAX_CHUNKS, WEIGHTS_KEY, WeightsAssemb
 from pickcell_core.learning import checkpoint
 from pickcell_core.learning.device import DEVICES, resolve_device, set_threads
 from pickcell_core.learning.mask import MASKS, checkpoint_mask, workspace_mask
-from pickcell_core.learning.policy import QMapPolicy, choose_pixel
+from pickcell_core.learning.policy import QMapPolicy, choose_pixel, heat_image
 from pickcell_core.sim.camera import Deprojector, Intrinsics
 from pickcell_core.sim.frames import CAMERA_FRAME
 from pickcell_interfaces.msg import Weights
@@ -84,23 +83,26 @@ PARAMS = (
 REFUSAL_LOG_S = 2.0  # at most one line per refused weights message this often; then a summary of the counts
 
 
-def heat_image(q: np.ndarray) -> np.ndarray:
-    """An (H, W) value map as an (H, W, 3) uint8 RGB image (jet colour map, min..max)."""
-    span = float(q.max() - q.min())
-    scaled = np.zeros(q.shape, np.uint8) if span == 0.0 else ((q - q.min()) / span * 255.0).astype(np.uint8)
-    return cv2.cvtColor(cv2.applyColorMap(scaled, cv2.COLORMAP_JET), cv2.COLOR_BGR2RGB)
-
-
 class PolicyNode(ActorNode):
     """Sends the Q-map policy's pick for each new colour frame."""
 
     def __init__(self) -> None:
         super().__init__("policy", ("rgb",), PARAMS)
         p = self.params
-        key = key_param(p["weights_key"])
         set_threads(p["torch_threads"])
         self.device = resolve_device(p["device"])
-        self.policy: QMapPolicy | None = None  # await_weights: none until the first weights come
+        self.policy: QMapPolicy | None = None  # unconfigured, or await_weights: none until the first weights come
+        self.mask, self.deprojector = "none", None  # (configure) the pixels it may pick; (workspace) of the camera's intrinsics
+        self.epsilon, self.temperature, self.rng = p["epsilon"], p["temperature"], np.random.default_rng(p["seed"])
+        self.add_on_set_parameters_callback(self.on_set_parameters)
+        self.q_map_pub = self.create_lifecycle_publisher(Image, "policy/q_map", qos_profile_sensor_data)
+        self.last_refusal, self.summarised = "", 0  # the last weights refusal; the count the last summary said
+        self.start(p["autostart"])
+
+    def configure(self) -> None:
+        """Load the weights (or wait for them: await_weights), fix the mask, take weights as they come."""
+        p = self.params
+        key = key_param(p["weights_key"])
         if p["checkpoint"] or not p["await_weights"]:
             self.policy = self.load(p["checkpoint"])
             self.diagnostics.set("weights_step", self.policy.meta.get("step"))
@@ -111,25 +113,27 @@ class PolicyNode(ActorNode):
             self.mask = checkpoint_mask(p["mask"], self.policy.meta if self.policy is not None else None)
         except ValueError as err:  # a checkpoint's meta that names no mask
             raise ParameterError(f"parameter 'mask' of node '{self.get_name()}': {err}") from err
-        self.deprojector: Deprojector | None = None  # (workspace) of the camera's intrinsics
         if self.mask == "workspace":
             self.take_part("depth")
+        if self.camera.intrinsics is not None:  # its camera_info came while it was unconfigured
+            self.use_camera(self.camera.intrinsics)
         origin = "its parameter" if p["mask"] else "the checkpoint's" if self.policy is not None else "no checkpoint"
         self.get_logger().info(f"mask: {self.mask} ({origin})")
         # paths on policy/weights are loaded only from this folder (none: only weights_data)
         self.weights_dir = weights_folder(p["weights_dir"], p["checkpoint"]) if p["weights_dir"] or p["checkpoint"] else None
-        self.epsilon, self.temperature, self.rng = p["epsilon"], p["temperature"], np.random.default_rng(p["seed"])
-        self.add_on_set_parameters_callback(self.on_set_parameters)
-        self.q_map_pub = self.create_publisher(Image, "policy/q_map", qos_profile_sensor_data)
         self.create_subscription(String, "policy/weights", self.on_weights, LATCHED)
         budget_bytes = p["weights_budget_mb"] * 2**20
         self.assembler = WeightsAssembler(budget_bytes, p["weights_expiry_s"], key, on_drop=self.refuse_weights)
-        self.last_refusal, self.summarised = "", 0  # the last weights refusal; the count the last summary said
         depth = min(MAX_CHUNKS, budget_bytes // CHUNK_BYTES + 1)
         self.create_subscription(Weights, "policy/weights_data", self.on_weights_data, weights_data_reader(depth))
         runtime.steady_timer(self, REFUSAL_LOG_S, self.on_weights_timer)
         if key is not None:
             self.get_logger().info(f"weights over DDS: only contents signed with the key of {p['weights_key']}")
+
+    def cleanup(self) -> None:
+        """Drop the weights and the depth part (configure takes them again: the weights topics are latched)."""
+        self.policy = None
+        self.frames.parts.discard("depth")  # (its subscription, made in configure, goes with the cleanup)
 
     def load(self, path: str, source: str = "parameter 'checkpoint'") -> QMapPolicy:
         """The policy of a checkpoint; ParameterError naming the problem."""

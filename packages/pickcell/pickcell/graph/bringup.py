@@ -11,15 +11,19 @@ import math
 import signal
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 import rclpy
 from rclpy.node import Node
 
+from pickcell.cell_nodes import MANAGED_NODES
 from pickcell.conversions import OUTCOME_NAMES
-from pickcell.graph.processes import Graph, GraphError, init_ros
+from pickcell.graph.processes import Graph, GraphError, NodeProcess, init_ros
+from pickcell.lifecycle_manager import LifecycleError, bring_down, bring_up
 from pickcell.qos import LATCHED, RESULTS_LIVE
 from pickcell.recorder_node import RECORDED_TOPICS
 from pickcell_core.data.bags import closed_tries
@@ -110,6 +114,38 @@ def wait_until(driver: Driver, graph: Graph, condition: Callable[[], bool], time
         rclpy.spin_once(driver, timeout_sec=0.05)
 
 
+def drive_nodes(
+    driver: Node, graph: Graph, procs: list[NodeProcess] | None = None, up: bool = True, check: Callable[[], None] | None = None
+) -> None:
+    """Bring the graph's managed nodes (those of ``procs``: started again) to active (not ``up``:
+    back to unconfigured), ``check`` (default ``graph.check``) while waiting; GraphError naming
+    the node, its state and the last it complained of."""
+    try:
+        (bring_up if up else bring_down)(driver, graph.managed_names(procs), check=check or graph.check)
+    except LifecycleError as err:
+        said = next((p.last_complaint() for p in graph.processes if graph.managed_names([p]) == [err.node]), "")
+        raise GraphError(f"{err}" + (f"; the last it refused or warned of: {said}" if said else "")) from err
+
+
+def restarted_up(driver: Node, graph: Graph, names: tuple[str, ...] = MANAGED_NODES, check: Callable[[], None] | None = None) -> None:
+    """Bring the managed nodes ``names`` started again since last taken to active (a new one waits unconfigured)."""
+    if procs := [p for name in names for p in graph.take_restarted(name)]:
+        drive_nodes(driver, graph, procs, check=check)
+
+
+@contextmanager
+def managing(graph: Graph, name: str) -> Iterator[Node]:
+    """A node of this process's own on ``graph``'s domain, to drive its managed nodes (which wait for it, unconfigured)."""
+    graph.managed = True
+    init_ros(graph.domain_id, discovery=graph.discovery)
+    node = rclpy.create_node(name, start_parameter_services=False)
+    try:
+        yield node
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
 def episode_summary(ep: CellEpisode, cell: int, obs_size: int) -> dict:
     """The summary of one graph episode, in the fields of `pickcell episode --json`."""
     records = [
@@ -140,8 +176,10 @@ def start_episode(driver: Driver, graph: Graph, cell: int, seed: int, mode: str)
     driver.episodes[cell] = CellEpisode(seed, mode, time.perf_counter())
     deadline = time.monotonic() + READY_TIMEOUT_S
     while True:
-        if graph.take_restarted("executor", cell):
+        restarted = graph.take_restarted("executor", cell)
+        if restarted:
             driver.forget(cell)
+            drive_nodes(driver, graph, restarted)  # (a new executor waits unconfigured)
         wait_until(driver, graph, client.service_is_ready, READY_TIMEOUT_S, f"/cell_{cell}/reset_scene")
         executor, sent_s = graph.find(cell, "executor"), time.monotonic()
         future = client.call_async(ResetScene.Request(seed=seed, mode=mode))
@@ -194,8 +232,10 @@ def run(
     """Start the graph, run ``episodes`` episodes on every cell, report each summary, stop."""
     init_ros(graph.domain_id, discovery=graph.discovery)
     driver = Driver(graph.cells)
+    graph.managed = True  # executors and actors wait unconfigured: configured, then activated, here
     try:
         graph.start()
+        drive_nodes(driver, graph)
         wait_for_cells(driver, graph)
         for episode in range(episodes):
             seeds = {c: seed + episode * graph.cells + c for c in range(graph.cells)}
@@ -204,6 +244,7 @@ def run(
             seen = dict.fromkeys(seeds, 0)
 
             def all_done(cells=tuple(seeds), seen=seen, seeds=seeds) -> bool:
+                restarted_up(driver, graph, (graph.actor,))  # (its executor's: start_episode)
                 for c in sorted({p.cell for p in graph.restarted if p.name == "executor"}):  # a new world: the episode starts again
                     start_episode(driver, graph, c, seeds[c], mode)
                     seen[c] = 0
@@ -225,6 +266,7 @@ def run(
                         wait_until(driver, graph, closed, READY_TIMEOUT_S, f"the recorder to close {folder / bag}")
                     except WaitTimeoutError as err:  # it missed the end: the next episode's start closes it, marked incomplete
                         print(f"warning: {err}; going on", file=sys.stderr, flush=True)
+        drive_nodes(driver, graph, up=False)  # actors deactivated, then executors; then cleaned up: the worlds closed
     finally:
         graph.stop()
         driver.destroy_node()
@@ -254,16 +296,19 @@ def serve(graph: Graph, on_ready: Callable[[], None]) -> None:
     def interrupt(signum, frame) -> None:
         raise KeyboardInterrupt
 
-    previous = signal.signal(signal.SIGTERM, interrupt)
-    try:
-        graph.start()
-        on_ready()
-        while True:
-            graph.check()
-            time.sleep(0.2)
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-        graph.stop()
+    with managing(graph, "pickcell_cells") as node:
+        previous = signal.signal(signal.SIGTERM, interrupt)
+        try:
+            graph.start()
+            drive_nodes(node, graph)
+            on_ready()
+            while True:
+                graph.check()
+                restarted_up(node, graph)
+                time.sleep(0.2)
+        finally:
+            signal.signal(signal.SIGTERM, previous)
+            graph.stop()
 
 
 def train(graph: Graph, trainer_args: list[str], out_dir: Path, discriminator: bool) -> int:
@@ -274,8 +319,15 @@ def train(graph: Graph, trainer_args: list[str], out_dir: Path, discriminator: b
     The trainer's exit code (its progress bar and errors go to our stderr and its log)."""
     actor = Path(out_dir) / "actor.json"  # written after the weights
     actor.unlink(missing_ok=True)
+    with managing(graph, "pickcell_train") as node:
+        return _train(graph, node, trainer_args, actor, discriminator)
+
+
+def _train(graph: Graph, node: Node, trainer_args: list[str], actor: Path, discriminator: bool) -> int:
+    """``train``'s run, its cells' managed nodes driven by ``node``."""
     try:
         trainer = graph.spawn(None, "trainer", trainer_args, console=True)
+        check = partial(graph.check, but=trainer)
         while (graph.cells or discriminator) and not actor.exists():
             if trainer.popen.poll() is not None:
                 return trainer.popen.returncode
@@ -286,8 +338,10 @@ def train(graph: Graph, trainer_args: list[str], out_dir: Path, discriminator: b
         graph.node_args.setdefault("policy", []).extend(weights)
         if graph.cells:
             graph.start()
+            drive_nodes(node, graph, check=check)
         while trainer.popen.poll() is None:
-            graph.check(but=trainer)
+            check()
+            restarted_up(node, graph, check=check)
             time.sleep(0.2)
         return trainer.popen.returncode
     finally:

@@ -24,7 +24,7 @@ from typing import IO
 
 import rclpy
 
-from pickcell.cell_nodes import ACTORS, CELL_NODES, FRAMED_NODES, RECORDER, cell_namespace
+from pickcell.cell_nodes import ACTORS, CELL_NODES, FRAMED_NODES, MANAGED_NODES, RECORDER, cell_namespace
 from pickcell.runtime import SUPERVISOR_PID
 
 STOP_GRACE_S = 5.0
@@ -191,6 +191,7 @@ class Graph:
     sim_time: bool = False  # every cell node runs on its cell's simulated clock (use_sim_time)
     discovery: str = "localhost"  # how its nodes find others (cli.support.DISCOVERY_HELP)
     host: str = ""  # cells in /<host>/cell_i, frames <host>/cell_i/... (unique across hosts); '': /cell_i
+    managed: bool = False  # its MANAGED_NODES wait unconfigured (autostart false) for the command's lifecycle manager
 
     def __post_init__(self) -> None:
         if self.actor not in ACTORS:
@@ -227,6 +228,7 @@ class Graph:
         if cell is not None:  # the cell's frames are its own on a shared /tf; its nodes on its clock, if asked
             cmd += ["-p", f"frame_prefix:={namespace[1:]}/"] if name in FRAMED_NODES else []
             cmd += ["-p", "use_sim_time:=true"] if self.sim_time else []
+            cmd += ["-p", "autostart:=false"] if self.managed and name in MANAGED_NODES else []
         cmd += [*args, *self.node_args.get(name, [])]
         log_path = self.log_dir / (f"{name}.log" if cell is None else f"{namespace[1:].replace('/', '_')}_{name}.log")
         self.log_dir.mkdir(parents=True, exist_ok=True)
@@ -282,6 +284,10 @@ class Graph:
         taken = [p for p in self.restarted if p.name == name and cell in (None, p.cell)]
         self.restarted = [p for p in self.restarted if p not in taken]
         return taken
+
+    def managed_names(self, procs: list[NodeProcess] | None = None) -> list[str]:
+        """The full names of the managed nodes among ``procs`` (default: every node), in start order."""
+        return [f"{p.namespace.rstrip('/')}/{p.name}" for p in (self.processes if procs is None else procs) if p.name in MANAGED_NODES]
 
     def find(self, cell: int, name: str) -> NodeProcess:
         """The process of a node."""

@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import cv2
 import numpy as np
 import torch
 
@@ -197,3 +198,10 @@ def greedy_pixel(q: np.ndarray, mask: np.ndarray | None = None) -> tuple[int, in
     index = int(np.argmax(q)) if mask is None else int(np.flatnonzero(mask)[np.argmax(q[mask])])
     row, col = np.unravel_index(index, q.shape)
     return int(row), int(col)
+
+
+def heat_image(q: np.ndarray) -> np.ndarray:
+    """An (H, W) value map as an (H, W, 3) uint8 RGB image (jet colour map, min..max)."""
+    span = float(q.max() - q.min())
+    scaled = np.zeros(q.shape, np.uint8) if span == 0.0 else ((q - q.min()) / span * 255.0).astype(np.uint8)
+    return cv2.cvtColor(cv2.applyColorMap(scaled, cv2.COLORMAP_JET), cv2.COLOR_BGR2RGB)

@@ -1,0 +1,205 @@
+"""Issue 20: the bring-up's lifecycle manager over real DDS, against tiny managed nodes
+(``pickcell.managed.ManagedNode``) in processes of their own on a domain of this file's:
+brought to active in nav2's order and back, a failing configure a clear error, a transition
+by id the node's state lacks refused without ending it, autostart without a manager."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import pytest
+import rclpy
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState, GetState
+from rclpy.node import Node
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+from pickcell import lifecycle_manager
+from pickcell.graph import processes
+
+from .conftest import free_domain_id, spin_until
+
+NS = "/lc_test"
+NODES = {"first": False, "second": False, "broken": False, "auto": True, "auto_broken": True}  # name: autostart
+TINY_NODE = textwrap.dedent(
+    '''
+    """A managed node: each hook noted (label, monotonic ns) in the file argv[2]; one named
+    *broken fails its configure; ticks on a lifecycle publisher (sent only while active);
+    serves ~/work while active."""
+    import sys
+    import time
+
+    from std_msgs.msg import String
+    from std_srvs.srv import Trigger
+
+    from pickcell import runtime
+    from pickcell.managed import ManagedNode
+
+
+    class Tiny(ManagedNode):
+        def __init__(self, name, notes, autostart):
+            super().__init__(name, namespace="/lc_test")
+            self.notes = notes
+            self.ticks = self.create_lifecycle_publisher(String, "~/ticks", 10)
+            self.create_timer(0.05, lambda: self.ticks.publish(String(data="tick")))
+            self.start(autostart)
+
+        def note(self, label):
+            with open(self.notes, "a") as f:
+                f.write(f"{label} {time.monotonic_ns()}\\n")
+
+        def configure(self):
+            if self.get_name().endswith("broken"):
+                raise RuntimeError("no weights at /nowhere.safetensors")
+            self.note("configure")
+
+        def activate(self):
+            self.note("activate")
+            self.create_service(Trigger, "~/work", lambda request, response: response)  # (gone with deactivate)
+
+        def deactivate(self):
+            self.note("deactivate")
+
+        def cleanup(self):
+            self.note("cleanup")
+
+
+    runtime.run(lambda: Tiny(sys.argv[1], sys.argv[2], sys.argv[3] == "autostart"))
+    '''
+)
+
+
+@pytest.fixture(scope="module")
+def managed(tmp_path_factory):
+    """The tiny managed nodes /lc_test/<NODES> (processes, by name), their notes' folder and
+    a probe node, on a domain of their own."""
+    folder = tmp_path_factory.mktemp("lifecycle")
+    script = folder / "tiny_node.py"
+    script.write_text(TINY_NODE)
+    domain = free_domain_id() + 38
+    env = processes.isolated_env(domain)
+    procs = {}
+    for name, autostart in NODES.items():
+        args = [name, str(folder / f"{name}.notes"), "autostart" if autostart else "managed"]
+        with (folder / f"{name}.log").open("w") as log:
+            procs[name] = subprocess.Popen([sys.executable, str(script), *args], env=env, stdout=log, stderr=subprocess.STDOUT)
+    processes.init_ros(domain)
+    probe = Node("lifecycle_probe")
+    yield procs, folder, probe
+    probe.destroy_node()
+    rclpy.try_shutdown()
+    for proc in procs.values():
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+    for proc in procs.values():
+        try:
+            proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def notes(folder, names: tuple[str, ...]) -> list[tuple[str, str]]:
+    """(node, transition) of every transition the nodes noted, in the order they made them."""
+    timed = []
+    for name in names:
+        path = folder / f"{name}.notes"
+        lines = path.read_text().split() if path.exists() else []
+        timed += [(int(ns), name, label) for label, ns in zip(lines[::2], lines[1::2], strict=True)]
+    return [(name, label) for _, name, label in sorted(timed)]
+
+
+def call(probe: Node, srv_type, service: str, request):
+    """The answer of ``service`` to ``request``."""
+    client = probe.create_client(srv_type, service)
+    try:
+        spin_until(probe, client.service_is_ready, timeout_s=10.0)
+        future = client.call_async(request)
+        spin_until(probe, future.done, timeout_s=10.0)
+        return future.result()
+    finally:
+        probe.destroy_client(client)
+
+
+def state(probe: Node, name: str) -> str:
+    return call(probe, GetState, f"{NS}/{name}/get_state", GetState.Request()).current_state.label
+
+
+def test_nodes_come_to_active_in_order_publish_only_then_and_go_back_in_reverse(managed):
+    _, folder, probe = managed
+    names = [f"{NS}/first", f"{NS}/second"]
+    ticks: list[str] = []
+    probe.create_subscription(String, f"{NS}/first/ticks", lambda m: ticks.append(m.data), 10)
+    spin_until(probe, lambda: probe.count_publishers(f"{NS}/first/ticks") > 0, timeout_s=10.0)
+    rclpy.spin_once(probe, timeout_sec=0.3)
+    assert ticks == []  # unconfigured: its lifecycle publisher sends nothing
+    lifecycle_manager.bring_up(probe, names, service_wait_s=10.0, transition_timeout_s=5.0)
+    assert [state(probe, n) for n in ("first", "second")] == ["active", "active"]
+    assert notes(folder, ("first", "second")) == [
+        ("first", "configure"),
+        ("second", "configure"),
+        ("first", "activate"),
+        ("second", "activate"),
+    ]
+    spin_until(probe, lambda: len(ticks) >= 2, timeout_s=5.0)
+    work = probe.create_client(Trigger, f"{NS}/first/work")
+    spin_until(probe, work.service_is_ready, timeout_s=5.0)
+    lifecycle_manager.bring_up(probe, names, service_wait_s=10.0, transition_timeout_s=5.0)  # active already: nothing to do
+    assert len(notes(folder, ("first", "second"))) == 4
+    lifecycle_manager.bring_down(probe, names, service_wait_s=10.0, transition_timeout_s=5.0)
+    assert [state(probe, n) for n in ("first", "second")] == ["unconfigured", "unconfigured"]
+    assert notes(folder, ("first", "second"))[4:] == [
+        ("second", "deactivate"),
+        ("first", "deactivate"),
+        ("second", "cleanup"),
+        ("first", "cleanup"),
+    ]
+    spin_until(probe, lambda: not work.service_is_ready(), timeout_s=5.0)  # what activate created went with deactivate
+    rclpy.spin_once(probe, timeout_sec=0.2)  # what was on its way before the deactivation
+    ticks.clear()
+    end = time.monotonic() + 0.5
+    while time.monotonic() < end:
+        rclpy.spin_once(probe, timeout_sec=0.05)
+    assert ticks == []
+
+
+def test_a_failing_configure_names_the_node_the_transition_and_its_state(managed):
+    procs, folder, probe = managed
+    names = [f"{NS}/first", f"{NS}/broken"]
+    with pytest.raises(lifecycle_manager.LifecycleError) as raised:
+        lifecycle_manager.bring_up(probe, names, service_wait_s=10.0, transition_timeout_s=5.0)
+    err = raised.value
+    assert (err.node, err.transition, err.state) == (f"{NS}/broken", "configure", "unconfigured")
+    assert str(err) == f"node {NS}/broken: transition 'configure' (from 'unconfigured') failed; it is 'unconfigured' now"
+    assert state(probe, "first") == "inactive"  # configured before it, not activated: nav2's order
+    assert procs["broken"].poll() is None  # the node stays up, and its log says why (and /diagnostics)
+    spin_until(probe, lambda: "configure failed: no weights at /nowhere.safetensors" in (folder / "broken.log").read_text(), 5.0)
+    lifecycle_manager.bring_down(probe, [f"{NS}/first"], service_wait_s=10.0, transition_timeout_s=5.0)
+
+
+def test_a_node_that_is_not_there_is_named(managed):
+    _, _, probe = managed
+    with pytest.raises(lifecycle_manager.LifecycleError, match=f"no lifecycle services of {NS}/nowhere within 1 s") as raised:
+        lifecycle_manager.bring_up(probe, [f"{NS}/first", f"{NS}/nowhere"], service_wait_s=1.0)
+    assert raised.value.node == f"{NS}/nowhere"
+
+
+def test_a_transition_id_its_state_lacks_is_refused_and_the_node_stays_up(managed):
+    procs, _, probe = managed
+    activate = ChangeState.Request(transition=Transition(id=Transition.TRANSITION_ACTIVATE))  # by id, from unconfigured
+    assert state(probe, "second") == "unconfigured"
+    assert not call(probe, ChangeState, f"{NS}/second/change_state", activate).success
+    assert procs["second"].poll() is None and state(probe, "second") == "unconfigured"
+
+
+def test_a_node_with_autostart_is_active_without_a_manager_and_one_that_cannot_configure_exits_2(managed):
+    procs, folder, probe = managed
+    assert state(probe, "auto") == "active"
+    assert notes(folder, ("auto",)) == [("auto", "configure"), ("auto", "activate")]
+    assert procs["auto_broken"].wait(timeout=10) == 2  # as a node that refuses its parameters
+    assert "[ERROR] node 'auto_broken': configure failed: no weights at /nowhere.safetensors" in (folder / "auto_broken.log").read_text()
