@@ -68,7 +68,7 @@ PARAMS = (
     FRAME_PREFIX,
     AUTOSTART,
 )
-RESULT_TIMEOUT_S = 30  # a finished goal's result stays this long for a client to fetch
+RESULT_TIMEOUT_S = 5  # a finished goal's result stays this long for a client to fetch (clients ask on acceptance)
 CLOCK_HEARTBEAT_S = 1.0  # the clock goes out at least this often (wall time), moving or not
 
 
@@ -82,7 +82,7 @@ class ExecutorNode(ManagedNode):
         self.state_rate_hz, self.episode_counter, self.cell = p["state_rate_hz"], 0, None  # (cell: configure's world; the count goes on)
         self.lock, self.use_sim_time = threading.Lock(), bool(self.get_parameter("use_sim_time").value)  # (one reset or pick at a time)
         self.camera = CameraLink(self, self.diagnostics, lambda: RosTime.from_msg(self.now()).nanoseconds, self.capture_timeout_s)
-        # Finished goals go after RESULT_TIMEOUT_S (rclpy's 15 min, each in every status message, slow later goals); on_goal refuses
+        # Finished goals go after RESULT_TIMEOUT_S (rclpy's 15 min: each is in every status message, which clients decode); on_goal refuses
         qos = {"goal_service_qos_profile": REQUESTS, "result_service_qos_profile": REQUESTS}
         self.action_server = ActionServer(
             self, ExecutePick, "execute_pick", self.on_execute, goal_callback=self.on_goal, result_timeout=RESULT_TIMEOUT_S, **qos

@@ -103,7 +103,8 @@ class PickPoses:
             header = Header(frame_id=self.base_frame)
             header.stamp.sec, header.stamp.nanosec = stamp
             self.pose_pub.publish(PoseStamped(header=header, pose=pose_msg(*pose)))
-            self.marker_pub.publish(self.markers(header, *pose))
+            if self.marker_pub.get_subscription_count():  # (43 markers a pick: built only for a viewer or a recorder)
+                self.marker_pub.publish(self.markers(header, *pose))
             self.diagnostics.count("pick_poses")
 
     def deprojector_for(self, intrinsics: Intrinsics, camera: tuple[np.ndarray, np.ndarray]) -> Deprojector:
