@@ -203,3 +203,15 @@ def test_a_node_with_autostart_is_active_without_a_manager_and_one_that_cannot_c
     assert notes(folder, ("auto",)) == [("auto", "configure"), ("auto", "activate")]
     assert procs["auto_broken"].wait(timeout=10) == 2  # as a node that refuses its parameters
     assert "[ERROR] node 'auto_broken': configure failed: no weights at /nowhere.safetensors" in (folder / "auto_broken.log").read_text()
+
+
+def test_a_node_shut_down_stops_and_undoes_its_hooks_and_bringing_it_down_skips_it(managed):
+    _, folder, probe = managed
+    work = probe.create_client(Trigger, f"{NS}/auto/work")
+    spin_until(probe, work.service_is_ready, timeout_s=5.0)
+    shutdown = ChangeState.Request(transition=Transition(label="shutdown"))  # as `ros2 lifecycle set /lc_test/auto shutdown`
+    assert call(probe, ChangeState, f"{NS}/auto/change_state", shutdown).success
+    assert state(probe, "auto") == "finalized"
+    assert notes(folder, ("auto",))[2:] == [("auto", "deactivate"), ("auto", "cleanup")]
+    spin_until(probe, lambda: not work.service_is_ready(), timeout_s=5.0)  # it serves nothing more
+    lifecycle_manager.bring_down(probe, [f"{NS}/auto"], service_wait_s=10.0, transition_timeout_s=5.0)  # down already: no error

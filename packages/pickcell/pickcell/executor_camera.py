@@ -91,7 +91,7 @@ class CameraLink:
         self.rendered = threading.Event()  # the camera has answered the last render request (none yet)
         self.rendered.set()
         self.render_requests = 0  # render requests sent
-        self.pending: tuple[RenderScene.Request, float] | None = None  # the last request and when it went (monotonic s)
+        self.pending: tuple[RenderScene.Request, float, float] | None = None  # the last request, when it first and last went (monotonic s)
         self.lock = threading.Lock()  # (sent from the executor's thread, sent again from the camera side's)
         self.latest: Stamp | None = None  # the frame rendered after the last change: the one to pick on
         self.io_node = Node(IO_NODE, context=node.context, cli_args=["--ros-args", "-r", f"__node:={IO_NODE}"])
@@ -111,19 +111,26 @@ class CameraLink:
         with self.frame_arrived:
             self.deprojector, self.size_px = deprojector, size_px
             self.depth_frames.clear()
+        with self.lock:
+            self.pending = None  # (a request of the world before is not sent again)
 
     def on_depth(self, msg: Image) -> None:
         """Keep the depth frames received last as robot-frame points, by stamp (the first one of a stamp)."""
-        if self.deprojector is None:
+        with self.frame_arrived:
+            deprojector, size_px = self.deprojector, self.size_px  # (use may change them from the executor's thread)
+        if deprojector is None:
             return
         try:
-            depth = received_image(msg, DEPTH, self.size_px, self.now_ns())
+            depth = received_image(msg, DEPTH, size_px, self.now_ns())
         except ValueError as err:
             self.logger.error(f"dropped a depth image: {err}")
             self.diagnostics.refuse("depth", str(err))
             return
+        points = deprojector.xyz(depth)
         with self.frame_arrived:
-            self.depth_frames.setdefault(stamp_key(msg.header.stamp), self.deprojector.xyz(depth))
+            if self.deprojector is not deprojector:
+                return  # the world it was of is gone
+            self.depth_frames.setdefault(stamp_key(msg.header.stamp), points)
             keep_newest(self.depth_frames, DEPTH_FRAMES_KEPT, by_arrival=True)
             self.frame_arrived.notify_all()
 
@@ -149,18 +156,23 @@ class CameraLink:
         with self.lock:
             self.rendered.clear()
             self.render_requests += 1
-            number, self.pending = self.render_requests, (request, time.monotonic())
+            number, self.pending = self.render_requests, (request, time.monotonic(), time.monotonic())
         self.render_client.call_async(request).add_done_callback(lambda future: self.on_rendered(future, number))
 
     def resend(self) -> None:
-        """Send the last render request again if it has had no answer for RENDER_RETRY_S."""
+        """Send the last render request again if it has had no answer for RENDER_RETRY_S (until
+        the capture timeout since it first went: then it is given up)."""
         with self.lock:
-            if self.rendered.is_set() or self.pending is None or time.monotonic() - self.pending[1] < RENDER_RETRY_S:
+            if self.rendered.is_set() or self.pending is None or time.monotonic() - self.pending[2] < RENDER_RETRY_S:
                 return
-            number, self.pending = self.render_requests, (self.pending[0], time.monotonic())
+            request, first_s, _ = self.pending
+            if time.monotonic() - first_s > self.timeout_s:
+                self.pending = None
+                return
+            number, self.pending = self.render_requests, (request, first_s, time.monotonic())
         self.logger.warning(f"render request {number} had no answer in {RENDER_RETRY_S} s: sent again")
         self.diagnostics.count("render_requests_sent_again")
-        self.render_client.call_async(self.pending[0]).add_done_callback(lambda future: self.on_rendered(future, number))
+        self.render_client.call_async(request).add_done_callback(lambda future: self.on_rendered(future, number))
 
     def on_rendered(self, future, number: int) -> None:
         """The camera's answer to render request ``number``: the first valid frame if it is the newest's."""
@@ -175,10 +187,16 @@ class CameraLink:
 
     def spin(self) -> None:
         """The camera-side thread: spin until the node or the process shuts down."""
-        try:
-            self.io_executor.spin()
-        except (ExternalShutdownException, ShutdownException):
-            pass  # Ctrl-C or shutdown: destroy ends the thread
+        while True:
+            try:
+                self.io_executor.spin()
+                return
+            except (ExternalShutdownException, ShutdownException):
+                return  # Ctrl-C or shutdown: destroy ends the thread
+            except Exception as err:  # a callback's error must not end the cell's frames
+                if not self.io_node.context.ok():
+                    return
+                self.logger.error(f"camera side: {type(err).__name__}: {err}")
 
     def destroy(self) -> None:
         """Stop the camera-side thread and its node."""

@@ -14,12 +14,12 @@ the world moves (30 Hz: every 8 physics steps; 0: at each waypoint), ``tf_static
 camera's optical frame) and ``robot_description`` (the URDF) latched, every ``pick_result``, and ``episode`` start/end
 events, and has the camera render the world (sent in the request) whenever the arm is out of its view.
 
-The world's simulated clock (pickcell_core.sim_time: its physics steps, plus one step for each reset and
-attempt) goes out on ``clock`` (the cell's own: /cell_i/clock; the graph remaps each cell node's /clock to
-it) at the state rate while the world moves (at least once a simulated second), at every change, and every
-CLOCK_HEARTBEAT_S of wall time while the world stands still (so that the cell's nodes tell a live clock that
-stands from a dead one: pickcell_core.clock). With ``use_sim_time:=true`` every stamp the executor sends
-(frames included, through the render request) is that clock's; else the wall clock's."""
+The world's simulated clock (pickcell_core.sim_time: its physics steps, plus one step for each reset and attempt,
+across worlds) goes out on ``clock`` (the cell's own: /cell_i/clock; the graph remaps each cell node's /clock to it) at
+the state rate while the world moves (at least once a simulated second), at every change, and every CLOCK_HEARTBEAT_S
+of wall time while the world stands still (so that the cell's nodes tell a live clock that stands from a dead one:
+pickcell_core.clock). With ``use_sim_time:=true`` every stamp the executor sends (frames included, through the render
+request) is that clock's; else the wall clock's."""
 
 from __future__ import annotations
 
@@ -68,7 +68,7 @@ PARAMS = (
     FRAME_PREFIX,
     AUTOSTART,
 )
-RESULT_TIMEOUT_S = 5  # a finished goal's result stays this long for a client to fetch (clients ask on acceptance)
+RESULT_TIMEOUT_S = 5  # a finished goal's stay (rclpy's 15 min: each is in every status message; clients ask on acceptance)
 CLOCK_HEARTBEAT_S = 1.0  # the clock goes out at least this often (wall time), moving or not
 
 
@@ -79,10 +79,9 @@ class ExecutorNode(ManagedNode):
         super().__init__("executor")
         p = self.p = declare_all(self, PARAMS)
         self.capture_timeout_s, self.failure, self.prefix = p["capture_timeout_s"], p["failure"], p["frame_prefix"]
-        self.state_rate_hz, self.episode_counter, self.cell = p["state_rate_hz"], 0, None  # (cell: configure's world; the count goes on)
+        self.state_rate_hz, self.episode_counter, self.cell, self.clock = p["state_rate_hz"], 0, None, SimClock()  # (across worlds)
         self.lock, self.use_sim_time = threading.Lock(), bool(self.get_parameter("use_sim_time").value)  # (one reset or pick at a time)
         self.camera = CameraLink(self, self.diagnostics, lambda: RosTime.from_msg(self.now()).nanoseconds, self.capture_timeout_s)
-        # Finished goals go after RESULT_TIMEOUT_S (rclpy's 15 min: each is in every status message, which clients decode); on_goal refuses
         qos = {"goal_service_qos_profile": REQUESTS, "result_service_qos_profile": REQUESTS}
         self.action_server = ActionServer(
             self, ExecutePick, "execute_pick", self.on_execute, goal_callback=self.on_goal, result_timeout=RESULT_TIMEOUT_S, **qos
@@ -92,7 +91,7 @@ class ExecutorNode(ManagedNode):
     def configure(self) -> None:
         """The world, on the camera's image size; its clock, arm state, results and events."""
         intrinsics = wait_for_intrinsics(self, self.p["camera_wait_s"])
-        self.obs_size, self.clock = intrinsics.width_px, SimClock()
+        self.obs_size = intrinsics.width_px
         self.cell = PickingCell(self.obs_size, "fast")
         self.clock_pub = self.create_publisher(Clock, "clock", CLOCK)
         self.publish_clock()
@@ -104,9 +103,10 @@ class ExecutorNode(ManagedNode):
         self.camera.use(Deprojector(intrinsics), self.obs_size)
 
     def cleanup(self) -> None:
-        """Drop the world (and the depth frames of it)."""
+        """Drop the world (and the depth frames of it); the clock counts its steps."""
         self.camera.use(None, 0)
         if self.cell is not None:
+            self.clock.reset(self.cell.world.sim_steps)
             self.cell.close()
         self.cell = None
 
@@ -214,7 +214,7 @@ class ExecutorNode(ManagedNode):
 
     def sim_time(self) -> Time:
         """The world's simulated clock now (see the module's docstring)."""
-        return RosTime(nanoseconds=self.clock.time_ns(self.cell.world.sim_steps)).to_msg()
+        return RosTime(nanoseconds=self.clock.time_ns(self.cell.world.sim_steps if self.cell else 0)).to_msg()
 
     def now(self) -> Time:
         """The stamp of what the executor sends: simulated time under use_sim_time, else wall time."""

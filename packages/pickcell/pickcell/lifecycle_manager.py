@@ -93,7 +93,7 @@ def _drive(node: Node, names: Sequence[str], goal: str, service_wait_s: float, t
             message = f"no lifecycle services of {', '.join(missing)} within {service_wait_s:.0f} s (is it running, and a managed node?)"
             raise LifecycleError(message, missing[0])
         states = _states(spin, peers, goal, service_wait_s)
-        for name, label in plan(names, states, goal):
+        for name, label in plan([n for n in names if n in states], states, goal):
             states[name] = _change(spin, peers[name], label, states[name], timeout_s)
     finally:
         spin.close()
@@ -128,13 +128,16 @@ class _Spinner:
 
 
 def _states(spin: _Spinner, peers: dict[str, _Peer], goal: str, wait_s: float) -> dict[str, str]:
-    """The state of each node; LifecycleError naming one that does not answer within ``wait_s``
-    or is in a state from which it cannot be brought to ``goal`` (finalized)."""
+    """The state of each node (a finalized one left out on the way down: it is down already);
+    LifecycleError naming one that does not answer within ``wait_s`` or is in a state from which
+    it cannot be brought to ``goal`` (finalized, on the way up)."""
     states = {}
     for name, peer in peers.items():
         state = _state(spin, peer, wait_s)
         if state is None:
             raise LifecycleError(f"node {name}: get_state not answered within {wait_s:.0f} s", name)
+        if state == "finalized" and goal == "unconfigured":
+            continue
         try:
             transitions(state, goal)
         except ValueError as err:

@@ -119,6 +119,17 @@ class ManagedNode(LifecycleNode):
         self.undo("activate", self.deactivate)
         return self.reached("inactive")
 
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Finalized (``ros2 lifecycle set NODE shutdown``): it stops acting and undoes its hooks
+        for the state it was in, as ``destroy_node`` does (rclpy's default leaves it acting)."""
+        self.active = False
+        if state.label == "active":
+            super().on_deactivate(state)
+            self.undo("activate", self.deactivate)
+        if state.label in ("inactive", "active"):
+            self.undo("configure", self.cleanup)
+        return self.reached("finalized")
+
     def destroy_node(self) -> None:
         """Undo what the hooks did (rclpy runs no transition at shutdown), then destroy the node."""
         self.active, state = False, self.state_label()
