@@ -22,7 +22,7 @@ from rclpy.node import Node
 
 from pickcell_core.lifecycle_steps import GOAL_STATES, failure_text, plan, transitions
 
-SERVICE_WAIT_S = 30.0  # a node's lifecycle services come within this of its start (the policy imports torch first)
+SERVICE_WAIT_S = 60.0  # a node's lifecycle services come within this of its start (the policy imports torch first; as READY_TIMEOUT_S)
 TRANSITION_TIMEOUT_S = 90.0  # above the executor's camera_wait_s (60 s): its configure waits for the camera
 STATE_WAIT_S = 2.0  # a get_state not answered by then is sent again (the service can look ready before it is matched)
 RESEND_S = 5.0  # a change_state neither answered nor taken by then is sent again, likewise
