@@ -6,15 +6,18 @@ from __future__ import annotations
 
 import rclpy
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile
 from tf2_msgs.msg import TFMessage
 
 from pickcell.cell_nodes import CELL_NODES
 from pickcell.graph import processes
-from pickcell.qos import LATCHED_LAST
 from pickcell_core.sim.frames import CAMERA_FRAME
 
 from .conftest import free_domain_id, spin_until
 
+# as tf2's static listener reads /tf_static: each cell's executor latches one message there, and a
+# reader one deep keeps only the last to arrive (seen: one cell's frames missing)
+STATIC_LISTENER = QoSProfile(depth=100, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 README_NODES = {"executor", "camera", "reward", "expert", "policy", "recorder", "play", "view", "trainer", "discriminator"}
 
 
@@ -25,7 +28,7 @@ def test_two_cells_share_one_tf_tree_and_list_only_the_readme_nodes(tmp_path):
     probe = Node("probe")
     static: dict[str, str] = {}  # child frame -> parent
     parents = lambda m: static.update({t.child_frame_id: t.header.frame_id for t in m.transforms})  # noqa: E731
-    probe.create_subscription(TFMessage, "/tf_static", parents, LATCHED_LAST)
+    probe.create_subscription(TFMessage, "/tf_static", parents, STATIC_LISTENER)
     try:
         g.start()
         cameras = {f"cell_{c}/{CAMERA_FRAME}" for c in range(2)}
