@@ -138,7 +138,7 @@ def test_nodes_come_to_active_in_order_publish_only_then_and_go_back_in_reverse(
     spin_until(probe, lambda: probe.count_publishers(f"{NS}/first/ticks") > 0, timeout_s=10.0)
     rclpy.spin_once(probe, timeout_sec=0.3)
     assert ticks == []  # unconfigured: its lifecycle publisher sends nothing
-    lifecycle_manager.bring_up(probe, names, service_wait_s=10.0, transition_timeout_s=5.0)
+    lifecycle_manager.drive(probe, names, "active", service_wait_s=10.0, transition_timeout_s=5.0)
     assert [state(probe, n) for n in ("first", "second")] == ["active", "active"]
     assert notes(folder, ("first", "second")) == [
         ("first", "configure"),
@@ -149,9 +149,9 @@ def test_nodes_come_to_active_in_order_publish_only_then_and_go_back_in_reverse(
     spin_until(probe, lambda: len(ticks) >= 2, timeout_s=5.0)
     work = probe.create_client(Trigger, f"{NS}/first/work")
     spin_until(probe, work.service_is_ready, timeout_s=5.0)
-    lifecycle_manager.bring_up(probe, names, service_wait_s=10.0, transition_timeout_s=5.0)  # active already: nothing to do
+    lifecycle_manager.drive(probe, names, "active", service_wait_s=10.0, transition_timeout_s=5.0)  # active already: nothing to do
     assert len(notes(folder, ("first", "second"))) == 4
-    lifecycle_manager.bring_down(probe, names, service_wait_s=10.0, transition_timeout_s=5.0)
+    lifecycle_manager.drive(probe, names, "unconfigured", service_wait_s=10.0, transition_timeout_s=5.0)
     assert [state(probe, n) for n in ("first", "second")] == ["unconfigured", "unconfigured"]
     assert notes(folder, ("first", "second"))[4:] == [
         ("second", "deactivate"),
@@ -172,20 +172,20 @@ def test_a_failing_configure_names_the_node_the_transition_and_its_state(managed
     procs, folder, probe = managed
     names = [f"{NS}/first", f"{NS}/broken"]
     with pytest.raises(lifecycle_manager.LifecycleError) as raised:
-        lifecycle_manager.bring_up(probe, names, service_wait_s=10.0, transition_timeout_s=5.0)
+        lifecycle_manager.drive(probe, names, "active", service_wait_s=10.0, transition_timeout_s=5.0)
     err = raised.value
     assert (err.node, err.transition, err.state) == (f"{NS}/broken", "configure", "unconfigured")
     assert str(err) == f"node {NS}/broken: transition 'configure' (from 'unconfigured') failed; it is 'unconfigured' now"
     assert state(probe, "first") == "inactive"  # configured before it, not activated: nav2's order
     assert procs["broken"].poll() is None  # the node stays up, and its log says why (and /diagnostics)
     spin_until(probe, lambda: "configure failed: no weights at /nowhere.safetensors" in (folder / "broken.log").read_text(), 5.0)
-    lifecycle_manager.bring_down(probe, [f"{NS}/first"], service_wait_s=10.0, transition_timeout_s=5.0)
+    lifecycle_manager.drive(probe, [f"{NS}/first"], "unconfigured", service_wait_s=10.0, transition_timeout_s=5.0)
 
 
 def test_a_node_that_is_not_there_is_named(managed):
     _, _, probe = managed
     with pytest.raises(lifecycle_manager.LifecycleError, match=f"no lifecycle services of {NS}/nowhere within 1 s") as raised:
-        lifecycle_manager.bring_up(probe, [f"{NS}/first", f"{NS}/nowhere"], service_wait_s=1.0)
+        lifecycle_manager.drive(probe, [f"{NS}/first", f"{NS}/nowhere"], "active", service_wait_s=1.0)
     assert raised.value.node == f"{NS}/nowhere"
 
 
@@ -214,4 +214,4 @@ def test_a_node_shut_down_stops_and_undoes_its_hooks_and_bringing_it_down_skips_
     assert state(probe, "auto") == "finalized"
     assert notes(folder, ("auto",))[2:] == [("auto", "deactivate"), ("auto", "cleanup")]
     spin_until(probe, lambda: not work.service_is_ready(), timeout_s=5.0)  # it serves nothing more
-    lifecycle_manager.bring_down(probe, [f"{NS}/auto"], service_wait_s=10.0, transition_timeout_s=5.0)  # down already: no error
+    lifecycle_manager.drive(probe, [f"{NS}/auto"], "unconfigured", service_wait_s=10.0, transition_timeout_s=5.0)  # down already: no error

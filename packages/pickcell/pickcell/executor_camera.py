@@ -86,13 +86,13 @@ class CameraLink:
         self.logger, self.diagnostics, self.now_ns, self.timeout_s = node.get_logger(), diagnostics, now_ns, timeout_s
         self.deprojector: Deprojector | None = None  # (use) of the camera's intrinsics: none, no depth frame is kept
         self.size_px = 0
-        self.frame_arrived = threading.Condition()
+        self.lock = threading.Lock()  # the frames and the render requests (the executor's thread and the camera side's)
+        self.frame_arrived = threading.Condition(self.lock)
         self.depth_frames: dict[Stamp, np.ndarray] = {}  # stamp -> robot-frame points
         self.rendered = threading.Event()  # the camera has answered the last render request (none yet)
         self.rendered.set()
         self.render_requests = 0  # render requests sent
         self.pending: tuple[RenderScene.Request, float, float] | None = None  # the last request, when it first and last went (monotonic s)
-        self.lock = threading.Lock()  # (sent from the executor's thread, sent again from the camera side's)
         self.latest: Stamp | None = None  # the frame rendered after the last change: the one to pick on
         self.io_node = Node(IO_NODE, context=node.context, cli_args=["--ros-args", "-r", f"__node:={IO_NODE}"])
         fix_use_sim_time(self.io_node)
@@ -111,7 +111,6 @@ class CameraLink:
         with self.frame_arrived:
             self.deprojector, self.size_px = deprojector, size_px
             self.depth_frames.clear()
-        with self.lock:
             self.pending = None  # (a request of the world before is not sent again)
 
     def on_depth(self, msg: Image) -> None:

@@ -56,34 +56,21 @@ class _Peer:
         return self.change.service_is_ready() and self.get.service_is_ready()
 
 
-def bring_up(
+def drive(
     node: Node,
     names: Sequence[str],
+    goal: str,
     service_wait_s: float = SERVICE_WAIT_S,
     transition_timeout_s: float = TRANSITION_TIMEOUT_S,
     check: Callable[[], None] | None = None,
 ) -> None:
-    """Bring every node of ``names`` to active: each configured (in order), then each
-    activated (in order), from the state it is in. LifecycleError if a node's services do not
-    come within ``service_wait_s`` or a transition fails or takes over ``transition_timeout_s``;
-    ``check`` is called while waiting (the bring-up's ``Graph.check``: a dead node's error)."""
-    _drive(node, names, "active", service_wait_s, transition_timeout_s, check)
-
-
-def bring_down(
-    node: Node,
-    names: Sequence[str],
-    service_wait_s: float = SERVICE_WAIT_S,
-    transition_timeout_s: float = TRANSITION_TIMEOUT_S,
-    check: Callable[[], None] | None = None,
-) -> None:
-    """Bring every node of ``names`` to unconfigured: each deactivated (in reverse order),
-    then each cleaned up (in reverse order); errors as ``bring_up``'s."""
-    _drive(node, names, "unconfigured", service_wait_s, transition_timeout_s, check)
-
-
-def _drive(node: Node, names: Sequence[str], goal: str, service_wait_s: float, timeout_s: float, check: Callable[[], None] | None) -> None:
-    """Bring ``names`` (each once) to ``goal`` in the order of ``lifecycle_steps.plan``."""
+    """Bring every node of ``names`` (each once) from the state it is in to ``goal``, in the
+    order of ``lifecycle_steps.plan``: to active, each configured (in order), then each
+    activated (in order); to unconfigured, each deactivated (in reverse order), then each
+    cleaned up (in reverse order; a finalized node is down already). LifecycleError if a
+    node's services do not come within ``service_wait_s`` or a transition fails or takes over
+    ``transition_timeout_s``; ``check`` is called while waiting (the bring-up's ``Graph.check``:
+    a dead node's error)."""
     names = list(dict.fromkeys(names))
     peers = {name: _Peer(node, name) for name in names}
     spin = _Spinner(node, check)
@@ -94,7 +81,7 @@ def _drive(node: Node, names: Sequence[str], goal: str, service_wait_s: float, t
             raise LifecycleError(message, missing[0])
         states = _states(spin, peers, goal, service_wait_s)
         for name, label in plan([n for n in names if n in states], states, goal):
-            states[name] = _change(spin, peers[name], label, states[name], timeout_s)
+            states[name] = _change(spin, peers[name], label, states[name], transition_timeout_s)
     finally:
         spin.close()
         for peer in peers.values():

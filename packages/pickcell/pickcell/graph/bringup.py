@@ -23,7 +23,7 @@ from rclpy.node import Node
 from pickcell.cell_nodes import MANAGED_NODES
 from pickcell.conversions import OUTCOME_NAMES
 from pickcell.graph.processes import Graph, GraphError, NodeProcess, init_ros
-from pickcell.lifecycle_manager import LifecycleError, bring_down, bring_up
+from pickcell.lifecycle_manager import LifecycleError, drive
 from pickcell.qos import LATCHED, RESULTS_LIVE
 from pickcell.recorder_node import RECORDED_TOPICS
 from pickcell_core.data.bags import closed_tries
@@ -121,7 +121,7 @@ def drive_nodes(
     back to unconfigured), ``check`` (default ``graph.check``) while waiting; GraphError naming
     the node, its state and the last it complained of."""
     try:
-        (bring_up if up else bring_down)(driver, graph.managed_names(procs), check=check or graph.check)
+        drive(driver, graph.managed_names(procs), "active" if up else "unconfigured", check=check or graph.check)
     except LifecycleError as err:
         said = next((p.last_complaint() for p in graph.processes if graph.managed_names([p]) == [err.node]), "")
         raise GraphError(f"{err}" + (f"; the last it refused or warned of: {said}" if said else "")) from err
