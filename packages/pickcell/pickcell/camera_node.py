@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from builtin_interfaces.msg import Time
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from rclpy.qos import qos_profile_sensor_data
 from rclpy.time import Time as RosTime
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 from std_msgs.msg import Header
@@ -30,7 +30,7 @@ from pickcell.conversions import camera_info_msg, pose_msg
 from pickcell.diagnostics import Diagnostics
 from pickcell.images import COMPRESSED_SUFFIX, DEPTH_ENCODINGS, compressed_msg, depth_msg, image_msg
 from pickcell.params import FRAME_PREFIX, Param, declare_all
-from pickcell.qos import LATCHED_LAST
+from pickcell.qos import GROUND_TRUTH, LATCHED_LAST
 from pickcell_core.sim.camera import RENDER_PATHS, Camera
 from pickcell_core.sim.constants import DEFAULT_OBS_SIZE_PX, MAX_OBS_SIZE_PX, MIN_OBS_SIZE_PX
 from pickcell_core.sim.frames import BASE_FRAME, CAMERA_FRAME
@@ -74,7 +74,7 @@ class CameraNode(Node):
         self.depth_pub = self.create_publisher(Image, DEPTH_TOPIC, qos_profile_sensor_data)
         self.depth_info_pub = self.create_publisher(CameraInfo, DEPTH_INFO_TOPIC, LATCHED_LAST)
         self.segmentation_pub = self.create_publisher(Image, SEGMENTATION_TOPIC, qos_profile_sensor_data)
-        self.poses_pub = self.create_publisher(ParcelPoses, "parcel_poses", QoSProfile(depth=5))
+        self.poses_pub = self.create_publisher(ParcelPoses, "parcel_poses", GROUND_TRUTH)
         self.render_srv = self.create_service(RenderScene, "camera/render_scene", self.on_render_scene)
         self.capture_srv = self.create_service(Trigger, "camera/capture", self.on_capture)
         self.publish_info(Header(stamp=self.get_clock().now().to_msg(), frame_id=self.frame_id))

@@ -17,6 +17,10 @@ LATCHED_LAST = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 RESULTS = QoSProfile(depth=100, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 # Pick results where they are watched live (a driver, a probe): no history of earlier episodes.
 RESULTS_LIVE = QoSProfile(depth=100)
+# The true parcel poses of every frame (parcel_poses): reliable and 100 deep (more than an
+# episode's frames), so that a reader who falls behind (a recorder, an evaluator under load)
+# loses none: a writer's shallower history drops what a lagging reader has not yet acknowledged.
+GROUND_TRUTH = QoSProfile(depth=100)
 # Pick results where a learner takes them (the trainer): twenty episodes deep, so that a flood of
 # another publisher's results on the topic does not push the executor's out of the queue.
 RESULTS_TAKEN = QoSProfile(depth=20 * C.ATTEMPTS_PER_EPISODE)
