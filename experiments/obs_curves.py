@@ -19,6 +19,7 @@ wall time. Writes experiments/results/obs_curves.{json,md}.
 
 from __future__ import annotations
 
+import itertools
 import json
 import sys
 from pathlib import Path
@@ -34,6 +35,7 @@ RESULTS = ROOT / "experiments" / "results"
 RUNS = ROOT / "runs" / "obs_curves"
 STEPS, EVAL_EVERY, SCENES, FAILURE = 3000, 250, 10, "discard"
 CHECKPOINTS, CHECKPOINT_EVERY = (1000, 2000, 3000), 1000
+BESIDE = "2-3 (1)"  # the sharing of a run of before the alone reruns (its result does not say)
 GAP_S = 60.0  # rows of a run come every 10 steps (a few s); a longer silence is no training
 EXPERT_EPISODES_RECORDED = 20
 # variant -> (algorithm, preset, expert episodes used (0: none), options over the preset)
@@ -62,9 +64,10 @@ def options(variant: str, seed: int) -> dict:
     return preset(name) | own | {"seed": seed, "max_expert_episodes": episodes}
 
 
-def train_one(variant: str, seed: int, until: int = STEPS) -> None:
-    """Train (or resume) one run to step ``until``, evaluate the checkpoints it has on the
-    scenes, write result.json (a run stopped early resumes, with its replay, to STEPS later)."""
+def train_one(variant: str, seed: int, until: int = STEPS, side_by_side: int = 1) -> None:
+    """Train (or resume) one run to step ``until`` (``side_by_side`` runs at once on the
+    machine), evaluate the checkpoints it has on the scenes, write result.json (a run stopped
+    early resumes, with its replay, to STEPS later)."""
     import torch
 
     from pickcell_core.learning.device import seed_everything
@@ -80,7 +83,7 @@ def train_one(variant: str, seed: int, until: int = STEPS) -> None:
     result = json.loads(result_path.read_text()) if result_path.exists() else {"curve": [], "checkpoints": {}}
     result |= {"variant": variant, "seed": seed, "algorithm": algorithm, "options": opts, "mask": mask, "mode": mode}
     result |= {"steps": STEPS, "cpu": cpu_model()}
-    result |= {"expert_episodes": episodes, "torch_threads": torch.get_num_threads()}
+    result |= {"expert_episodes": episodes, "torch_threads": torch.get_num_threads(), "side_by_side": side_by_side}
     expert = ROOT / "bags" / f"expert_{obs_size}px_{EXPERT_EPISODES_RECORDED}{'' if mode == 'side' else '_' + mode}"
     if episodes:
         ensure_expert_obs(expert, obs_size, EXPERT_EPISODES_RECORDED, mode)
@@ -96,6 +99,7 @@ def train_one(variant: str, seed: int, until: int = STEPS) -> None:
         scenes = {"first_seed": 10_000 * seed, "eval_every": EVAL_EVERY, "eval_scenes": 1, "on_eval": on_eval}
         train_rl(learner, until, folder, CHECKPOINT_EVERY, mode, obs_size, **scenes, progress=False, failure=FAILURE, mask=mask)
     result["train_wall_s"] = train_wall_s(folder / "metrics.jsonl", STEPS)
+    result["eval_wall_s"] = eval_wall_s(folder / "metrics.jsonl", STEPS)
     for step in CHECKPOINTS:
         path = folder / f"step_{step:08d}.safetensors"
         if str(step) not in result["checkpoints"] and path.exists():
@@ -136,6 +140,15 @@ def train_wall_s(metrics: Path, until: int) -> float:
     return total_s
 
 
+def eval_wall_s(metrics: Path, until: int) -> float:
+    """The part of a run's wall time to step ``until`` that went to its greedy episodes on the
+    fixed scene (the curve): each eval row's time after the row before it (silences over GAP_S
+    left out, as in train_wall_s; an evaluation a killed process repeated counts twice)."""
+    rows = [json.loads(line) for line in metrics.read_text().splitlines() if line.strip()]
+    gaps = (b["time_s"] - a["time_s"] for a, b in itertools.pairwise(rows) if b["kind"] == "eval" and a["step"] <= b["step"] <= until)
+    return sum(gap for gap in gaps if 0 <= gap <= GAP_S)
+
+
 def label_quality(path: Path, expert: Path, episodes: int) -> dict:
     """How BCO's inverse model of a checkpoint labels the expert pairs it learnt from, against
     the expert's own pick pixels (read here to judge the labels; the learner never sees them):
@@ -158,6 +171,12 @@ def label_quality(path: Path, expert: Path, episodes: int) -> dict:
     return {"label_median_px": float(np.median(distance)), "label_within_2px": float(np.mean(distance <= 2.0))}
 
 
+def wall_min(result: dict) -> str:
+    """A run's train wall, min, and (after /) its evaluations' part if its result has it."""
+    evaluating = f" / {result['eval_wall_s'] / 60:.1f}" if "eval_wall_s" in result else ""
+    return f"{result['train_wall_s'] / 60:.1f}{evaluating}"
+
+
 def first_reaching(curve: list, level: int) -> int | None:
     """The first step whose greedy episode on the fixed scene picked at least ``level``."""
     return next((step for step, picked, _ in curve if picked >= level), None)
@@ -172,11 +191,13 @@ def report() -> None:
         r = json.loads(path.read_text())
         if (path.parent / "metrics.jsonl").exists():
             r["train_wall_s"] = train_wall_s(path.parent / "metrics.jsonl", STEPS)
+            r["eval_wall_s"] = eval_wall_s(path.parent / "metrics.jsonl", STEPS)
         runs.setdefault(r["variant"], {})[str(r["seed"])] = r
     head = " | ".join(f"at {s} steps" for s in CHECKPOINTS)
-    reach_head, wall_head = "first 30 / 40 on the fixed scene (steps, per seed)", f"train wall to {STEPS}, min: max (per seed)"
-    rows = [f"| variant | expert episodes | seeds | {head} | {reach_head} | {wall_head} |"]
-    rows.append("|---|---|---|" + "---|" * len(CHECKPOINTS) + "---|---|")
+    reach_head = "first 30 / 40 on the fixed scene (steps, per seed)"
+    wall_head = f"train wall to {STEPS}, min: max (per seed; in brackets after /, of it evaluating on the fixed scene)"
+    rows = [f"| variant | expert episodes | seeds | {head} | {reach_head} | {wall_head} | runs side by side, torch threads each |"]
+    rows.append("|---|---|---|" + "---|" * len(CHECKPOINTS) + "---|---|---|")
     cpus = sorted({r.get("cpu", "unknown") for v in runs.values() for r in v.values()})
     for name, (_, _, episodes, _) in VARIANTS.items():
         done = runs.get(name, {})
@@ -186,16 +207,20 @@ def report() -> None:
             per_seed = ", ".join(f"{v:.1f}" for v in values)
             cells.append(f"{mean_se(values)} ({per_seed})" if len(values) > 1 else mean_se(values))
         reach = ", ".join(" / ".join(str(first_reaching(r["curve"], n) or "—") for n in (30, 40)) for _, r in sorted(done.items()))
-        wall = [r["train_wall_s"] / 60 for r in done.values() if str(STEPS) in r.get("checkpoints", {})]
-        wall_text = f"{max(wall):.0f} ({', '.join(f'{w:.0f}' for w in wall)})" if wall else "—"
-        rows.append(f"| {name} | {episodes} | {len(done)} | {' | '.join(cells)} | {reach or '—'} | {wall_text} |")
+        timed = [r for r in done.values() if str(STEPS) in r.get("checkpoints", {})]
+        wall = [r["train_wall_s"] / 60 for r in timed]
+        per_seed = ", ".join(wall_min(r) for r in timed)
+        wall_text = f"{max(wall):.1f} ({per_seed})" if wall else "—"
+        sharing = ", ".join(sorted({f"{r['side_by_side']} ({r['torch_threads']})" if "side_by_side" in r else BESIDE for r in timed}))
+        rows.append(f"| {name} | {episodes} | {len(done)} | {' | '.join(cells)} | {reach or '—'} | {wall_text} | {sharing or '—'} |")
     note = (
         f"Greedy evaluation on {SCENES} unseen scenes (seeds 1 000 000 ...), side mode (side+top: the _side_top variants), "
         f"{FAILURE}, {OBS_SIZE_PX} px: parcels picked per "
         "scene (of 42), mean over the scenes per seed, then mean ± standard error over seeds (each seed's in brackets). "
-        f"Expert observations: colour frames only. CPU: {', '.join(cpus)}; one torch thread per run, "
-        "two or three runs side by side on two cores. "
-        "Train wall: from each run's own metrics over every process that ran it (experiments/obs_curves.py train_wall_s)."
+        f"Expert observations: colour frames only. CPU: {', '.join(cpus)} (two cores); how many runs shared them, and "
+        f"the torch threads of each, in the last column ({BESIDE}: runs of before 2026-12-21's alone reruns, side by side). "
+        "Train wall: from each run's own metrics over every process that ran it (experiments/obs_curves.py train_wall_s); "
+        "of it, the greedy episodes on the fixed scene every 250 steps (eval_wall_s)."
     )
     (RESULTS / "obs_curves.md").write_text("\n".join([note, "", *rows]) + "\n")
     committed.write_text(json.dumps(runs, indent=1))
@@ -207,10 +232,10 @@ def main() -> None:
     parser.add_argument("--until", type=int, default=STEPS, choices=CHECKPOINTS, help="train only to this step this time")
     args = parse_jobs(parser, RESULTS)
     if args.one:
-        train_one(args.one[0], int(args.one[1]), args.until)
+        train_one(args.one[0], int(args.one[1]), args.until, args.jobs)
         return
     jobs = [(v, s) for s in args.seeds for v in args.variants]
-    if not args.report and not run_jobs(Path(__file__), jobs, run_dir, args.jobs, ("--until", str(args.until))):
+    if not args.report and not run_jobs(Path(__file__), jobs, run_dir, args.jobs, ("--until", str(args.until)), args.threads):
         sys.exit(1)
     report()
 

@@ -225,18 +225,23 @@ def plot(runs: dict, random: dict, path: Path) -> None:
 
 
 def run_jobs(
-    script: Path, jobs: list[tuple[str, int]], folder: Callable[[str, int], Path], workers: int, extra: tuple[str, ...] = ()
+    script: Path,
+    jobs: list[tuple[str, int]],
+    folder: Callable[[str, int], Path],
+    workers: int,
+    extra: tuple[str, ...] = (),
+    threads: int = 1,
 ) -> bool:
-    """Run ``script --one VARIANT SEED [extra]`` for every job, ``workers`` side by side (one
-    core and one torch thread each), each appending to <its run folder's parent>/seed<k>.log;
+    """Run ``script --one VARIANT SEED [extra]`` for every job, ``workers`` side by side with
+    ``threads`` torch threads each, each appending to <its run folder's parent>/seed<k>.log;
     True if all ended well."""
-    env = os.environ | {"OMP_NUM_THREADS": "1"}
+    env = os.environ | {"OMP_NUM_THREADS": str(threads)}
 
     def launch(job: tuple[str, int]) -> int:
         log = folder(*job).parent / f"seed{job[1]}.log"
         log.parent.mkdir(parents=True, exist_ok=True)
         with log.open("a") as out:
-            cmd = [sys.executable, str(script), "--one", job[0], str(job[1]), *extra]
+            cmd = [sys.executable, str(script), "--one", job[0], str(job[1]), "--threads", str(threads), "--jobs", str(workers), *extra]
             code = subprocess.run(cmd, stdout=out, stderr=subprocess.STDOUT, env=env, check=False).returncode
         print(f"{job[0]} seed {job[1]}: {'done' if code == 0 else f'exit {code}, see {log}'}", flush=True)
         return code
@@ -250,22 +255,25 @@ def jobs_parser(description: str, variants: list[str], default: list[str], repor
     parser = argparse.ArgumentParser(description=description)
     parser.add_argument("--variants", nargs="+", default=default, choices=variants)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    parser.add_argument("--jobs", type=int, default=2, help="runs side by side (one core and one torch thread each)")
+    parser.add_argument("--jobs", type=int, default=2, help="runs side by side")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads of each run (1 with --jobs 2 on 2 cores; 2 alone)")
     parser.add_argument("--report", action="store_true", help=report_help)
     parser.add_argument("--one", nargs=2, metavar=("VARIANT", "SEED"), help=argparse.SUPPRESS)  # a worker process
     return parser
 
 
 def parse_jobs(parser: argparse.ArgumentParser, results: Path) -> argparse.Namespace:
-    """The options, the seeds checked, ``results`` made; a worker (``--one``) gets one torch thread."""
+    """The options, the seeds checked, ``results`` made; a worker (``--one``) gets its ``--threads``."""
     args = parser.parse_args()
+    if args.jobs < 1 or args.threads < 1:
+        parser.error(f"--jobs and --threads must be at least 1: {args.jobs}, {args.threads}")
     if any(not 0 <= seed < 100 for seed in args.seeds):
         parser.error(f"--seeds must lie in [0, 100) (training scenes 10000·seed + i stay below the evaluation scenes): {args.seeds}")
     results.mkdir(parents=True, exist_ok=True)
     if args.one:
         import torch
 
-        torch.set_num_threads(1)
+        torch.set_num_threads(args.threads)
     return args
 
 
@@ -276,7 +284,8 @@ def main() -> None:
     if args.one:
         train_one(args.one[0], int(args.one[1]))
         return
-    if not args.report and not run_jobs(Path(__file__), [(v, s) for s in args.seeds for v in args.variants], run_dir, args.jobs):
+    jobs = [(v, s) for s in args.seeds for v in args.variants]
+    if not args.report and not run_jobs(Path(__file__), jobs, run_dir, args.jobs, threads=args.threads):
         sys.exit(1)
     report(args.seeds)
 
