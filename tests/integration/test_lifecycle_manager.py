@@ -1,7 +1,8 @@
 """Issue 20: the bring-up's lifecycle manager over real DDS, against tiny managed nodes
 (``pickcell.managed.ManagedNode``) in processes of their own on a domain of this file's:
 brought to active in nav2's order and back, a failing configure a clear error, a transition
-by id the node's state lacks refused without ending it, autostart without a manager."""
+by id the node's state lacks refused without ending it, autostart without a manager, a node
+that dies while the others are driven started again and driven with them."""
 
 from __future__ import annotations
 
@@ -9,7 +10,9 @@ import signal
 import subprocess
 import sys
 import textwrap
+import threading
 import time
+from dataclasses import dataclass
 
 import pytest
 import rclpy
@@ -20,7 +23,7 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from pickcell import lifecycle_manager
-from pickcell.graph import processes
+from pickcell.graph import bringup, processes
 
 from .conftest import free_domain_id, spin_until
 
@@ -29,8 +32,8 @@ NODES = {"first": False, "second": False, "broken": False, "auto": True, "auto_b
 TINY_NODE = textwrap.dedent(
     '''
     """A managed node: each hook noted (label, monotonic ns) in the file argv[2]; one named
-    *broken fails its configure; ticks on a lifecycle publisher (sent only while active);
-    serves ~/work while active."""
+    *broken fails its configure, one named *slow takes 3 s to activate; ticks on a lifecycle
+    publisher (sent only while active); serves ~/work while active."""
     import sys
     import time
 
@@ -60,6 +63,8 @@ TINY_NODE = textwrap.dedent(
 
         def activate(self):
             self.note("activate")
+            if self.get_name().endswith("slow"):
+                time.sleep(3.0)
             self.create_service(Trigger, "~/work", lambda request, response: response)  # (gone with deactivate)
 
         def deactivate(self):
@@ -83,11 +88,7 @@ def managed(tmp_path_factory):
     script.write_text(TINY_NODE)
     domain = free_domain_id() + 38
     env = processes.isolated_env(domain)
-    procs = {}
-    for name, autostart in NODES.items():
-        args = [name, str(folder / f"{name}.notes"), "autostart" if autostart else "managed"]
-        with (folder / f"{name}.log").open("w") as log:
-            procs[name] = subprocess.Popen([sys.executable, str(script), *args], env=env, stdout=log, stderr=subprocess.STDOUT)
+    procs = {name: start_tiny(folder, env, name, autostart) for name, autostart in NODES.items()}
     processes.init_ros(domain)
     probe = Node("lifecycle_probe")
     yield procs, folder, probe
@@ -102,6 +103,13 @@ def managed(tmp_path_factory):
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
+
+
+def start_tiny(folder, env: dict, name: str, autostart: bool = False) -> subprocess.Popen:
+    """The tiny node ``name`` (of the module's script in ``folder``) in a process of its own."""
+    args = [name, str(folder / f"{name}.notes"), "autostart" if autostart else "managed"]
+    with (folder / f"{name}.log").open("a") as log:
+        return subprocess.Popen([sys.executable, str(folder / "tiny_node.py"), *args], env=env, stdout=log, stderr=subprocess.STDOUT)
 
 
 def notes(folder, names: tuple[str, ...]) -> list[tuple[str, str]]:
@@ -215,3 +223,57 @@ def test_a_node_shut_down_stops_and_undoes_its_hooks_and_bringing_it_down_skips_
     assert notes(folder, ("auto",))[2:] == [("auto", "deactivate"), ("auto", "cleanup")]
     spin_until(probe, lambda: not work.service_is_ready(), timeout_s=5.0)  # it serves nothing more
     lifecycle_manager.drive(probe, [f"{NS}/auto"], "unconfigured", service_wait_s=10.0, transition_timeout_s=5.0)  # down already: no error
+
+
+@dataclass
+class TinyProcess:
+    name: str
+    popen: subprocess.Popen
+
+    def last_complaint(self) -> str:
+        return ""
+
+
+class TinyGraph:
+    """What ``bringup.drive_nodes`` uses of a ``Graph``, over tiny nodes: their processes, and a
+    ``check`` that starts a dead one again (as ``Graph.check`` does a cell node), noted in ``restarted``."""
+
+    def __init__(self, folder, env: dict, names: tuple[str, ...]) -> None:
+        self.folder, self.env = folder, env
+        self.processes = [TinyProcess(name, start_tiny(folder, env, name)) for name in names]
+        self.restarted: list[TinyProcess] = []
+
+    def managed_names(self, procs: list[TinyProcess] | None = None) -> list[str]:
+        return [f"{NS}/{p.name}" for p in (self.processes if procs is None else procs)]
+
+    def check(self) -> None:
+        for i, proc in enumerate(self.processes):
+            if proc.popen.poll() is not None:
+                self.processes[i] = TinyProcess(proc.name, start_tiny(self.folder, self.env, proc.name))
+                self.restarted.append(self.processes[i])
+
+
+def test_a_node_that_dies_while_the_others_are_driven_is_started_again_and_driven_with_them(managed):
+    _, folder, probe = managed
+    graph = TinyGraph(folder, processes.isolated_env(probe.context.get_domain_id()), ("victim", "slow"))
+    victim = graph.processes[0].popen
+
+    def kill_once_slow_activates() -> None:  # the victim is active by then: nav2's order activates it first
+        deadline = time.monotonic() + 60.0
+        while ("slow", "activate") not in notes(folder, ("slow",)) and time.monotonic() < deadline:
+            time.sleep(0.02)
+        victim.kill()
+
+    killer = threading.Thread(target=kill_once_slow_activates, daemon=True)
+    killer.start()
+    try:
+        bringup.drive_nodes(probe, graph)
+        killer.join(timeout=5.0)
+        assert victim.poll() is not None and len(graph.restarted) == 1
+        assert [state(probe, n) for n in ("victim", "slow")] == ["active", "active"]
+        assert notes(folder, ("victim",)) == [("victim", "configure"), ("victim", "activate")] * 2  # the new one: from unconfigured
+    finally:
+        for proc in graph.processes:
+            proc.popen.send_signal(signal.SIGINT)
+        for proc in graph.processes:
+            proc.popen.wait(timeout=10)

@@ -114,17 +114,34 @@ def wait_until(driver: Driver, graph: Graph, condition: Callable[[], bool], time
         rclpy.spin_once(driver, timeout_sec=0.05)
 
 
+class _RestartedError(Exception):
+    """A node being driven was started again: the drive begins anew from the states the nodes are in."""
+
+
 def drive_nodes(
     driver: Node, graph: Graph, procs: list[NodeProcess] | None = None, up: bool = True, check: Callable[[], None] | None = None
 ) -> None:
     """Bring the graph's managed nodes (those of ``procs``: started again) to active (not ``up``:
-    back to unconfigured), ``check`` (default ``graph.check``) while waiting; GraphError naming
-    the node, its state and the last it complained of."""
-    try:
-        drive(driver, graph.managed_names(procs), "active" if up else "unconfigured", check=check or graph.check)
-    except LifecycleError as err:
-        said = next((p.last_complaint() for p in graph.processes if graph.managed_names([p]) == [err.node]), "")
-        raise GraphError(f"{err}" + (f"; the last it refused or warned of: {said}" if said else "")) from err
+    back to unconfigured), ``check`` (default ``graph.check``) while waiting; a node of them that
+    dies and is started again meanwhile is driven with the rest from the state it is in (a new
+    one: unconfigured). GraphError naming the node, its state and the last it complained of."""
+    names, check = graph.managed_names(procs), check or graph.check
+    while True:
+        seen = list(graph.restarted)
+
+        def check_and_watch(seen=seen) -> None:
+            check()
+            if set(graph.managed_names([p for p in graph.restarted if p not in seen])) & set(names):
+                raise _RestartedError
+
+        try:
+            drive(driver, names, "active" if up else "unconfigured", check=check_and_watch)
+            return
+        except _RestartedError:
+            continue
+        except LifecycleError as err:
+            said = next((p.last_complaint() for p in graph.processes if graph.managed_names([p]) == [err.node]), "")
+            raise GraphError(f"{err}" + (f"; the last it refused or warned of: {said}" if said else "")) from err
 
 
 def restarted_up(driver: Node, graph: Graph, names: tuple[str, ...] = MANAGED_NODES, check: Callable[[], None] | None = None) -> None:
