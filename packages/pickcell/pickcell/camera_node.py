@@ -18,7 +18,6 @@ executor and the actors read size and intrinsics from.
 from __future__ import annotations
 
 from builtin_interfaces.msg import Time
-from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from rclpy.time import Time as RosTime
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image
@@ -31,6 +30,7 @@ from pickcell.diagnostics import Diagnostics
 from pickcell.images import COMPRESSED_SUFFIX, DEPTH_ENCODINGS, compressed_msg, depth_msg, image_msg
 from pickcell.params import FRAME_PREFIX, Param, declare_all
 from pickcell.qos import GROUND_TRUTH, LATCHED_LAST
+from pickcell.qos_watch import GraphWarnings
 from pickcell_core.sim.camera import RENDER_PATHS, Camera
 from pickcell_core.sim.constants import DEFAULT_OBS_SIZE_PX, MAX_OBS_SIZE_PX, MIN_OBS_SIZE_PX
 from pickcell_core.sim.frames import BASE_FRAME, CAMERA_FRAME
@@ -54,7 +54,7 @@ PARAMS = (
 )
 
 
-class CameraNode(Node):
+class CameraNode(GraphWarnings):
     """Publishes one frame per render request."""
 
     def __init__(self) -> None:

@@ -10,7 +10,6 @@ folder) and loads; otherwise the old weights stay.
 from __future__ import annotations
 
 import numpy as np
-from rclpy.node import Node
 from std_msgs.msg import String
 
 from pickcell import runtime
@@ -18,6 +17,7 @@ from pickcell.diagnostics import Diagnostics
 from pickcell.images import image_array
 from pickcell.params import WEIGHTS_DIR, Param, ParameterError, check_weights_path, declare_all, load_checkpoint_param, weights_folder
 from pickcell.qos import LATCHED, REQUESTS
+from pickcell.qos_watch import GraphWarnings
 from pickcell_core.learning.device import DEVICES, resolve_device, set_threads
 from pickcell_core.learning.ursfo import load_discriminator, score
 from pickcell_interfaces.srv import ScoreTransitions
@@ -32,7 +32,7 @@ PARAMS = (
 )
 
 
-class DiscriminatorNode(Node):
+class DiscriminatorNode(GraphWarnings):
     """Serves D for batches of observation pairs."""
 
     def __init__(self) -> None:

@@ -32,6 +32,7 @@ from rclpy.timer import Timer
 
 from pickcell.diagnostics import Diagnostics
 from pickcell.params import Param, ParameterError
+from pickcell.qos_watch import GraphWarnings
 
 SUCCESS, FAILURE = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
 AUTOSTART = Param("autostart", True, "Configure and activate at start-up (false: wait unconfigured for a lifecycle manager)")
@@ -55,7 +56,7 @@ def guard_change_state(node: LifecycleNode) -> None:
     service.callback = guarded
 
 
-class ManagedNode(LifecycleNode):
+class ManagedNode(GraphWarnings, LifecycleNode):
     """A lifecycle node with its health on /diagnostics (``diagnostics``) whose transitions
     run the hooks below; a hook that raises fails its transition."""
 

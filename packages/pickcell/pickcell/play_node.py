@@ -20,7 +20,6 @@ import time
 from pathlib import Path
 
 from ament_index_python.packages import get_package_share_directory
-from rclpy.node import Node
 from rclpy.qos import QoSProfile
 
 from pickcell import runtime
@@ -28,6 +27,7 @@ from pickcell.conversions import message_type
 from pickcell.diagnostics import Diagnostics
 from pickcell.params import Param, ParameterError, declare_all
 from pickcell.qos import LATCHED, LATCHED_LAST
+from pickcell.qos_watch import GraphWarnings
 from pickcell_core.data.bags import pickcell_typestore
 from pickcell_core.data.playback import EPISODE_TOPIC, LATCHED_TOPICS, NOT_PLAYED, PACES, Schedule, read_episode
 from pickcell_core.topics import COLOR_TOPIC
@@ -45,7 +45,7 @@ PARAMS = (
 )
 
 
-class PlayNode(Node):
+class PlayNode(GraphWarnings):
     """Publishes one episode bag at the recorded or the consumer's pace."""
 
     def __init__(self) -> None:

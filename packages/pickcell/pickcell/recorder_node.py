@@ -29,7 +29,6 @@ import time
 from pathlib import Path
 
 from ament_index_python.packages import get_package_share_directory
-from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 
@@ -38,6 +37,7 @@ from pickcell.conversions import message_type
 from pickcell.diagnostics import Diagnostics
 from pickcell.params import Param, ParameterError, declare_all
 from pickcell.qos import LATCHED, RESULTS_LIVE, like_publishers
+from pickcell.qos_watch import GraphWarnings
 from pickcell_core.data.bags import BagWriter, pickcell_typestore, unused_path
 from pickcell_core.topics import COLOR_INFO_TOPIC, COLOR_TOPIC
 from pickcell_interfaces.msg import EpisodeEvent, PickResult
@@ -60,7 +60,7 @@ DRAIN_S = 1.0  # on SIGINT/SIGTERM, what already reached the recorder is written
 RESULTS_WAIT_S = 10.0  # an ended episode's bag waits at most this much longer for the results its end counts
 
 
-class RecorderNode(Node):
+class RecorderNode(GraphWarnings):
     """Records episodes of one cell."""
 
     def __init__(self) -> None:

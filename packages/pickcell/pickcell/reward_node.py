@@ -14,7 +14,6 @@ from __future__ import annotations
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.node import Node
 
 from pickcell import runtime
 from pickcell.conversions import OUTCOME_NAMES
@@ -22,6 +21,7 @@ from pickcell.diagnostics import Diagnostics
 from pickcell.images import image_array
 from pickcell.params import Param, declare_all
 from pickcell.qos import REQUESTS
+from pickcell.qos_watch import GraphWarnings
 from pickcell_core.learning.style import shaped_reward, style_reward
 from pickcell_core.task import accuracy_error_problem, task_reward
 from pickcell_interfaces.msg import PickResult
@@ -36,7 +36,7 @@ PARAMS = (
 )
 
 
-class RewardNode(Node):
+class RewardNode(GraphWarnings):
     """Serves the reward of transitions."""
 
     def __init__(self) -> None:

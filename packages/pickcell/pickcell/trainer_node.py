@@ -17,7 +17,6 @@ from pathlib import Path
 
 import torch
 from rclpy.executors import Executor, ShutdownException, TimeoutException
-from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CompressedImage, Image
 from std_msgs.msg import String
@@ -29,6 +28,7 @@ from pickcell.diagnostics import Diagnostics
 from pickcell.images import compressed_array, received_image
 from pickcell.params import ParameterError, declare_all
 from pickcell.qos import LATCHED
+from pickcell.qos_watch import GraphWarnings
 from pickcell.senders import Publishers, SenderExecutor, participant
 from pickcell.trainer_bc import run_bc
 from pickcell.trainer_cells import FIND_CELLS_S, CellLinks, CellRoster
@@ -51,7 +51,7 @@ from pickcell_interfaces.msg import PickResult, Weights
 POLL_S = 0.002
 
 
-class TrainerNode(CellRoster, EpisodeDriver, WeightsOut, Node):
+class TrainerNode(CellRoster, EpisodeDriver, WeightsOut, GraphWarnings):
     """Runs dql/ursfo/bco over the cells of the graph, or bc over bags."""
 
     def __init__(self) -> None:

@@ -19,7 +19,6 @@ from pathlib import Path
 
 import foxglove
 from ament_index_python.packages import get_package_share_directory
-from rclpy.node import Node
 from rosbags.typesys.base import TypesysError
 
 from pickcell import runtime
@@ -27,6 +26,7 @@ from pickcell.conversions import message_type
 from pickcell.diagnostics import Diagnostics
 from pickcell.params import Param, ParameterError, declare_all
 from pickcell.qos import like_publishers
+from pickcell.qos_watch import GraphWarnings
 from pickcell_core.data.bags import pickcell_typestore
 
 SKIPPED = ("/rosout", "/parameter_events")
@@ -38,7 +38,7 @@ PARAMS = (
 )
 
 
-class ViewNode(Node):
+class ViewNode(GraphWarnings):
     """Serves every topic of the graph to Foxglove clients."""
 
     def __init__(self) -> None:

@@ -25,6 +25,7 @@ from pickcell.conversions import OUTCOME_NAMES
 from pickcell.graph.processes import Graph, GraphError, NodeProcess, init_ros
 from pickcell.lifecycle_manager import LifecycleError, drive
 from pickcell.qos import LATCHED, RESULTS_LIVE
+from pickcell.qos_watch import GraphWarnings
 from pickcell.recorder_node import RECORDED_TOPICS
 from pickcell_core.data.bags import closed_tries
 from pickcell_core.episode import summary
@@ -50,7 +51,7 @@ class CellEpisode:
     wall_s: float = 0.0
 
 
-class Driver(Node):
+class Driver(GraphWarnings):
     """Resets cells and collects their pick results.
 
     Results and episode events are kept by (cell, episode id) as they arrive: an actor
