@@ -10,10 +10,12 @@ the curve. Its checkpoints at steps 1000, 2000 and 3000 pick greedily through SC
 scenes (seeds 1 000 000 ...): the table. The expert observations are the colour frames of
 the first N bags of 20 recorded expert episodes at 64 px in the run's mode (recorded when
 missing); the learners never read a pick result. Each (variant, seed) is its own process and folder
-(runs/obs_curves/<variant>/seed<k>/), resumable; the result names the CPU and the run's
-wall time. Writes experiments/results/obs_curves.{json,md}.
+(runs/obs_curves/<variant>/seed<k>/), resumable; the result names the CPU, the run's wall
+time (and its evaluations' part of it), how many runs shared the machine and their torch
+threads. Writes experiments/results/obs_curves.{json,md}.
 
     .venv/bin/python experiments/obs_curves.py --variants bco_cpu dql_cpu --seeds 0 1 2 --jobs 2
+    .venv/bin/python experiments/obs_curves.py --variants dql_cpu --jobs 1 --threads 2  # alone: the timed table
     .venv/bin/python experiments/obs_curves.py --report
 """
 
