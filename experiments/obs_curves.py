@@ -67,8 +67,8 @@ def options(variant: str, seed: int) -> dict:
 
 
 def train_one(variant: str, seed: int, until: int = STEPS, side_by_side: int = 1) -> None:
-    """Train (or resume) one run to step ``until`` (``side_by_side`` runs at once on the
-    machine), evaluate the checkpoints it has on the scenes, write result.json (a run stopped
+    """Train (or resume) one run to step ``until`` (at most ``side_by_side`` runs at once on
+    the machine), evaluate the checkpoints it has on the scenes, write result.json (a run stopped
     early resumes, with its replay, to STEPS later)."""
     import torch
 
@@ -198,7 +198,7 @@ def report() -> None:
     head = " | ".join(f"at {s} steps" for s in CHECKPOINTS)
     reach_head = "first 30 / 40 on the fixed scene (steps, per seed)"
     wall_head = f"train wall to {STEPS}, min: max (per seed; in brackets after /, of it evaluating on the fixed scene)"
-    rows = [f"| variant | expert episodes | seeds | {head} | {reach_head} | {wall_head} | runs side by side, torch threads each |"]
+    rows = [f"| variant | expert episodes | seeds | {head} | {reach_head} | {wall_head} | runs side by side (at most), torch threads |"]
     rows.append("|---|---|---|" + "---|" * len(CHECKPOINTS) + "---|---|---|")
     cpus = sorted({r.get("cpu", "unknown") for v in runs.values() for r in v.values()})
     for name, (_, _, episodes, _) in VARIANTS.items():

@@ -241,7 +241,8 @@ def run_jobs(
         log = folder(*job).parent / f"seed{job[1]}.log"
         log.parent.mkdir(parents=True, exist_ok=True)
         with log.open("a") as out:
-            cmd = [sys.executable, str(script), "--one", job[0], str(job[1]), "--threads", str(threads), "--jobs", str(workers), *extra]
+            beside = str(min(workers, len(jobs)))  # at most this many runs at once
+            cmd = [sys.executable, str(script), "--one", job[0], str(job[1]), "--threads", str(threads), "--jobs", beside, *extra]
             code = subprocess.run(cmd, stdout=out, stderr=subprocess.STDOUT, env=env, check=False).returncode
         print(f"{job[0]} seed {job[1]}: {'done' if code == 0 else f'exit {code}, see {log}'}", flush=True)
         return code
