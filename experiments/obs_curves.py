@@ -40,15 +40,19 @@ CHECKPOINTS, CHECKPOINT_EVERY = (1000, 2000, 3000), 1000
 BESIDE = "2-3 (1)"  # the sharing of a run of before the alone reruns (its result does not say)
 GAP_S = 60.0  # rows of a run come every 10 steps (a few s); a longer silence is no training
 EXPERT_EPISODES_RECORDED = 20
+URSFO = {"lambda2_schedule": "v1", "lambda2_horizon_steps": int(0.9 * STEPS)}  # the paper's v1 over 90 % of the run
 # variant -> (algorithm, preset, expert episodes used (0: none), options over the preset)
 VARIANTS: dict[str, tuple[str, str, int, dict]] = {
     "dql_cpu": ("dql", "cpu", 0, {}),
-    "ursfo_cpu": ("ursfo", "cpu", 5, {"lambda2_schedule": "v1", "lambda2_horizon_steps": int(0.9 * STEPS)}),
+    "ursfo_cpu": ("ursfo", "cpu", 5, URSFO),
+    "ursfo_cpu_mask": ("ursfo", "cpu", 5, URSFO | {"mask": "workspace"}),
+    # URSfO improved: the style term only on the cell's successful picks (style.py, experiments/style_diagnostics.py)
+    "ursfo_cpu_mask_success": ("ursfo", "cpu", 5, URSFO | {"mask": "workspace", "style_on": "success"}),
     "bco_cpu": ("bco", "cpu", 5, {}),  # the inverse model learns from the cell's successful picks
     "bco_cpu_all": ("bco", "cpu", 5, {"inverse_from": "all"}),  # the paper's BCO: from every own transition
-    "bco_cpu_1ep": ("bco", "cpu", 1, {}),
-    "bco_cpu_20ep": ("bco", "cpu", 20, {}),
     "bco_cpu_mask": ("bco", "cpu", 5, {"mask": "workspace"}),  # acting (exploring and greedy) inside the workspace mask
+    "bco_cpu_mask_1ep": ("bco", "cpu", 1, {"mask": "workspace"}),  # the best learner from fewer and more expert episodes
+    "bco_cpu_mask_20ep": ("bco", "cpu", 20, {"mask": "workspace"}),
     "dql_cpu_mask": ("dql", "cpu", 0, {"mask": "workspace"}),
     # side+top mode (the paper leaves it out of RL; its expert's episodes are side+top ones)
     "bco_cpu_mask_side_top": ("bco", "cpu", 5, {"mask": "workspace", "mode": "side_top"}),

@@ -41,6 +41,7 @@
     lambda2_schedule: v1                    # ursfo: v1 (0 -> 2) or v2 (2 -> 0)
     lambda2_peak: 2.0                       # ursfo: the schedule's largest lambda2
     lambda2_horizon_steps: 180000           # ursfo: steps over which lambda2 changes
+    style_on: all                           # ursfo: transitions that earn the style term: all (the paper) or success (f > 0)
     d_lr: 0.0004                            # ursfo: Adam learning rate of the discriminator
     gp_weight: 10.0                         # ursfo: gradient penalty weight on expert pairs
     checkpoint_every: 10000                 # Steps between checkpoints

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from pickcell.cli import rl_settings
-from pickcell.cli.choices import Critic, InverseFrom, Lambda2Schedule, Mask, Preset, WeightsTransport
+from pickcell.cli.choices import Critic, InverseFrom, Lambda2Schedule, Mask, Preset, StyleOn, WeightsTransport
 from pickcell.cli.train_options import rl_parameters
 from pickcell_core.learning.bco import BCOConfig
 from pickcell_core.learning.dql import DQLConfig
@@ -45,7 +45,9 @@ def test_bco_takes_its_configs_defaults_and_ursfo_its_lambdas():
     assert options["batch_size"] == BCOConfig().batch_size and options["inverse_from"] == "all" and options["max_expert_episodes"] == 2
     options, _ = rl_settings.learner_options("ursfo", _given("ursfo", lambda1=0.5, lambda2=Lambda2Schedule.v2, lambda2_horizon=9))
     assert options["lambda1"] == 0.5 and options["lambda2_schedule"] == "v2" and options["lambda2_horizon_steps"] == 9
-    assert options["lambda2_peak"] == _given("ursfo")["lambda2_peak"]
+    assert options["lambda2_peak"] == _given("ursfo")["lambda2_peak"] and options["style_on"] == "all"
+    options, _ = rl_settings.learner_options("ursfo", _given("ursfo", style_on=StyleOn.success))
+    assert options["style_on"] == "success"
 
 
 @pytest.mark.parametrize(
@@ -59,6 +61,7 @@ def test_bco_takes_its_configs_defaults_and_ursfo_its_lambdas():
         ("dql", {"expert_obs": Path("e")}, "expert observations are for ursfo and bco"),
         ("dql", {"expert_episodes": 2}, "--expert-episodes goes with --expert-obs"),
         ("bco", {"expert_obs": Path("e"), "lambda1": 0.5}, "--lambda1 weighs the task reward .* not an option of bco"),
+        ("dql", {"style_on": StyleOn.success}, "--style-on says which transitions .* not an option of dql"),
     ],
 )
 def test_options_a_learner_cannot_use_are_refused(algorithm, changes, reason):

@@ -16,6 +16,8 @@ import pytest
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Pose, PoseStamped
 from rclpy.action import ActionClient, get_action_names_and_types
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from rosbags.rosbag2 import Reader
 from sensor_msgs.msg import Image
@@ -283,9 +285,29 @@ def test_a_parameter_set_at_run_time_takes_effect_or_is_refused(graph):
     """Every declared parameter of every node of the cell, set to the value it has: only
     those the node applies while it runs are accepted, the others are read-only."""
     _, probe = graph
-    runtime = {"reward": {"lambda1", "lambda2"}}
+    runtime = {"reward": {"lambda1", "lambda2", "style_on"}}
     for name in ("executor", "camera", "reward", "recorder", "expert"):
         check_parameter_sets(probe, f"{NS}/{name}", runtime.get(name, set()))
+
+
+def test_the_reward_node_takes_all_of_an_atomic_set_or_none_of_it(graph):
+    """A request with a value the node cannot take is refused whole, its good values unapplied."""
+    _, probe = graph
+    client = AsyncParameterClient(probe, f"{NS}/reward")
+    spin_until(probe, client.services_are_ready)
+
+    def answer(future):
+        spin_until(probe, future.done)
+        return future.result()
+
+    refused = answer(client.set_parameters_atomically([Parameter("lambda2", value=1.5), Parameter("style_on", value="failures")]))
+    assert not refused.result.successful and "style_on must be one of" in refused.result.reason
+    assert [v.double_value for v in answer(client.get_parameters(["lambda2"])).values] == [0.0]
+    taken = answer(client.set_parameters_atomically([Parameter("lambda2", value=1.5), Parameter("style_on", value="success")]))
+    assert taken.result.successful, taken.result.reason
+    assert [v.string_value for v in answer(client.get_parameters(["style_on"])).values] == ["success"]
+    reset = answer(client.set_parameters_atomically([Parameter("lambda2", value=0.0), Parameter("style_on", value="all")]))
+    assert reset.result.successful
 
 
 def test_reward_requests_that_are_not_a_pick_transition_are_refused_with_a_reason(graph):

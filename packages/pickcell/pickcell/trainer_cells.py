@@ -54,7 +54,7 @@ class CellLinks:
     weights_data_pub: Publisher | None = None  # made when weights go out as data: its depth is their chunks
     reset_future: Future | None = None  # the reset asked for last
     sent_epsilon: tuple[float, float] | None = None  # (epsilon, temperature) its policy node was sent last
-    sent_lambdas: tuple[float, float] | None = None  # (lambda1, lambda2) its reward node was sent last
+    sent_lambdas: tuple[float, float, str] | None = None  # (lambda1, lambda2, style_on) its reward node was sent last
     failure_asked: bool = False  # (a cell of another command) its executor was asked for its failure rule
 
 

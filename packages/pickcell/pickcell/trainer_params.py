@@ -11,6 +11,7 @@ from pickcell_core.learning.evaluate import EVAL_FIRST_SEED
 from pickcell_core.learning.mask import MASKS
 from pickcell_core.learning.presets import CRITICS, EXPLORATIONS, LOSSES
 from pickcell_core.learning.schedules import LAMBDA2_SCHEDULES
+from pickcell_core.learning.style import STYLE_ON
 from pickcell_core.sim import constants as C
 from pickcell_core.task import FAILURE_RULES
 
@@ -64,6 +65,7 @@ PARAMS = (
     Param("lambda2_schedule", "v1", "ursfo: v1 (0 -> 2) or v2 (2 -> 0)", choices=LAMBDA2_SCHEDULES),
     Param("lambda2_peak", 2.0, "ursfo: the schedule's largest lambda2", 0.0, 100.0),
     Param("lambda2_horizon_steps", 180_000, "ursfo: steps over which lambda2 changes", 0, 10**9),
+    Param("style_on", "all", "ursfo: transitions that earn the style term: all (the paper) or success (f > 0)", choices=STYLE_ON),
     Param("d_lr", 4e-4, "ursfo: Adam learning rate of the discriminator", 1e-8, 1.0),
     Param("gp_weight", 10.0, "ursfo: gradient penalty weight on expert pairs", 0.0, 1000.0),
     Param("checkpoint_every", 10_000, "Steps between checkpoints", 1, 10**9),

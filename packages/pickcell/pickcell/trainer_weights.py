@@ -51,18 +51,20 @@ class WeightsOut:
             links.weights_data_pub.publish(msg)
 
     def send_schedules(self) -> None:
-        """Epsilon and temperature to each cell's policy node, lambda1 and lambda2 to its reward
-        node (whose logged r_tot is then the learner's), when they change (for each cell whose
-        node answers)."""
+        """Epsilon and temperature to each cell's policy node, lambda1, lambda2 and style_on to its
+        reward node (whose logged r_tot is then the learner's), when they change (for each cell
+        whose node answers)."""
         eps = (round(self.learner.epsilon(), 3), float(self.learner.temperature()))
-        lam = (float(self.learner.cfg.lambda1), round(self.learner.lambda2(), 3)) if self.p["algorithm"] == "ursfo" else None
+        cfg = self.learner.cfg
+        lam = (float(cfg.lambda1), round(self.learner.lambda2(), 3), cfg.style_on) if self.p["algorithm"] == "ursfo" else None
         for c in self.live_cells():
             links = self.links[c]
             if eps != links.sent_epsilon and links.policy_params.services_are_ready():
                 links.policy_params.set_parameters([Parameter("epsilon", value=float(eps[0])), Parameter("temperature", value=eps[1])])
                 links.sent_epsilon = eps
             if lam is not None and lam != links.sent_lambdas and links.reward_params.services_are_ready():
-                links.reward_params.set_parameters([Parameter("lambda1", value=lam[0]), Parameter("lambda2", value=float(lam[1]))])
+                names = ("lambda1", "lambda2", "style_on")
+                links.reward_params.set_parameters([Parameter(n, value=v) for n, v in zip(names, lam, strict=True)])
                 links.sent_lambdas = lam
 
     def log_reward(self, c: int, s: np.ndarray, result: PickResult, s_next: np.ndarray) -> None:

@@ -11,6 +11,8 @@ import torch
 from torch import nn
 
 from pickcell_core.learning import checkpoint
+from pickcell_core.learning.replay import Batch
+from pickcell_core.learning.style import shaped_reward
 from pickcell_core.learning.ursfo import URSfO, URSfOConfig, gradient_penalty, lsgan_loss, style_reward
 
 CPU = torch.device("cpu")
@@ -52,6 +54,27 @@ def test_discriminator_loss_by_hand():
 def test_style_reward():
     assert torch.allclose(style_reward(torch.tensor([1.0, -1.0, 3.0, 0.0])), torch.tensor([1.0, 0.0, 0.0, 0.75]))
     assert np.allclose(style_reward(np.array([1.0, -1.0, 3.0, 0.0])), [1.0, 0.0, 0.0, 0.75])  # the reward node's numpy path
+
+
+def test_style_on_success_pays_the_style_term_only_where_the_task_reward_is_positive():
+    f, style = np.array([0.98, 0.0, 0.5]), np.array([0.5, 0.9, 1.0])
+    assert np.allclose(shaped_reward(f, style, 1.0, 2.0), [1.98, 1.8, 2.5])  # the paper's: every transition
+    assert np.allclose(shaped_reward(f, style, 1.0, 2.0, "success"), [1.98, 0.0, 2.5])  # a failure earns nothing
+    assert shaped_reward(0.0, 0.9, 1.0, 2.0, "success") == 0.0  # the reward node's float path
+    with pytest.raises(ValueError, match="style_on must be one of"):
+        shaped_reward(f, style, 1.0, 2.0, "failures")
+    with pytest.raises(ValueError, match="style_on must be one of"):
+        URSfOConfig(style_on="some").validate()
+
+
+def test_ursfo_with_style_on_success_shapes_its_minibatch_so():
+    a = URSfO(URSfOConfig(width=0.125, lambda2_horizon_steps=10, style_on="success"), 32, CPU)
+    a.step = 10  # lambda2 at its peak, 2
+    rng = np.random.default_rng(0)
+    frames = rng.integers(0, 255, (2, 32, 32, 3), dtype=np.uint8)
+    batch = Batch(frames, np.zeros((2, 2), np.int64), np.array([0.9, 0.0], np.float32), frames[::-1].copy(), np.zeros(2, bool))
+    reward, style = a.shaped_reward(batch)
+    assert np.allclose(reward, [0.9 + 2.0 * style[0], 0.0])
 
 
 def test_ursfo_checkpoint_carries_the_discriminator(tmp_path):

@@ -11,6 +11,7 @@ from pickcell_core.learning.bco import INVERSE_FROM
 from pickcell_core.learning.mask import MASKS
 from pickcell_core.learning.presets import CRITICS, EXPLORATIONS, LOSSES, PRESETS
 from pickcell_core.learning.schedules import LAMBDA2_SCHEDULES
+from pickcell_core.learning.style import STYLE_ON
 from pickcell_core.task import FAILURE_RULES
 
 
@@ -61,6 +62,7 @@ Exploration = _choices("Exploration", EXPLORATIONS, "How a training pick is chos
 Loss = _choices("Loss", LOSSES, "TD loss.")
 Mask = _choices("Mask", MASKS, "Which pixels a learner may pick: every one, or those whose depth lies in the workspace.")
 Lambda2Schedule = _choices("Lambda2Schedule", LAMBDA2_SCHEDULES, "How URSfO's lambda2 changes over the run.")
+StyleOn = _choices("StyleOn", STYLE_ON, "The transitions that earn URSfO's style term.")
 InverseFrom = _choices("InverseFrom", INVERSE_FROM, "The cell's own transitions BCO's inverse model learns from.")
 WeightsTransport = _choices("WeightsTransport", TRANSPORTS, "How the trainer sends weights to the policy nodes (pickcell.weights).")
 ImageTransport = _choices("ImageTransport", IMAGE_TRANSPORTS, "How colour frames reach the trainer: raw, or PNG (lossless).")

@@ -54,6 +54,8 @@ def check_learner(algorithm: str, given: Mapping[str, Any]) -> None:
         raise ValueError("--expert-episodes goes with --expert-obs")
     if algorithm != "ursfo" and given["lambda1"] != 1.0:
         raise ValueError(f"--lambda1 weighs the task reward against URSfO's style reward: it is not an option of {algorithm}")
+    if algorithm != "ursfo" and _plain(given["style_on"]) != "all":
+        raise ValueError(f"--style-on says which transitions earn URSfO's style reward: it is not an option of {algorithm}")
 
 
 def learner_options(algorithm: str, given: Mapping[str, Any]) -> tuple[dict, int]:
@@ -71,7 +73,7 @@ def learner_options(algorithm: str, given: Mapping[str, Any]) -> tuple[dict, int
     }
     if algorithm == "ursfo":
         options |= {"lambda1": given["lambda1"], "lambda2_schedule": _plain(given["lambda2"]), "lambda2_peak": given["lambda2_peak"]}
-        options["lambda2_horizon_steps"] = given["lambda2_horizon"]
+        options["lambda2_horizon_steps"], options["style_on"] = given["lambda2_horizon"], _plain(given["style_on"])
     return options, size
 
 

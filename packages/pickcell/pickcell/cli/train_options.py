@@ -24,6 +24,7 @@ from pickcell.cli.choices import (
     Mask,
     Mode,
     Preset,
+    StyleOn,
     WeightsTransport,
 )
 from pickcell.cli.support import OBS_SIZES, Discovery, DomainId, Restarts, WeightsKey
@@ -123,6 +124,11 @@ RL_OPTIONS = (
         Annotated[Lambda2Schedule, typer.Option(help="ursfo: lambda2 schedule: v1 (0 -> peak), v2 (peak -> 0) or none.")],
     ),
     _opt("lambda2_peak", 2.0, Annotated[float, typer.Option(help="ursfo: the schedule's largest lambda2.", min=0.0, max=100.0)]),
+    _opt(
+        "style_on",
+        StyleOn.all,
+        Annotated[StyleOn, typer.Option(help="ursfo: transitions that earn the style term: all (the paper) or success (f > 0).")],
+    ),
     _opt("lambda2_horizon", 180_000, Annotated[int, typer.Option(help="ursfo: steps over which lambda2 changes.", min=0)]),
     _opt("eval_every", 126, Annotated[int, typer.Option(help="--in-process: steps between greedy evaluations (0: none).", min=0)]),
     _opt("eval_scenes", 1, Annotated[int, typer.Option(help="--in-process: unseen scenes per evaluation.", min=1)]),

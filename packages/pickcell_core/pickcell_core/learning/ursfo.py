@@ -13,7 +13,8 @@ Each sampled minibatch gets its reward with the current D:
 
     r_tot = lambda1 * f + lambda2(t) * max(0, 1 - (D(s, s') - 1)^2 / 4)
 
-with lambda2 rising 0 -> 2 (v1) or falling 2 -> 0 (v2) linearly over a horizon.
+with lambda2 rising 0 -> 2 (v1) or falling 2 -> 0 (v2) linearly over a horizon. With
+``style_on`` success (not the paper's) only transitions with f > 0 earn the style term (style.py).
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from pickcell_core.learning.dql import DQL, DQLConfig
 from pickcell_core.learning.qmap import to_input
 from pickcell_core.learning.replay import Batch, ReplayBuffer
 from pickcell_core.learning.schedules import LAMBDA2_SCHEDULES, lambda2
-from pickcell_core.learning.style import shaped_reward, style_reward
+from pickcell_core.learning.style import STYLE_ON, shaped_reward, style_reward
 
 FEATURE_DIM = 100
 HIDDEN = 1024
@@ -46,11 +47,14 @@ class URSfOConfig(DQLConfig):
     lambda2_schedule: str = "v1"  # v1: 0 -> peak, v2: peak -> 0, none: no style term
     lambda2_peak: float = 2.0  # the schedule's largest lambda2
     lambda2_horizon_steps: int = 180_000  # environment steps over which lambda2 changes
+    style_on: str = "all"  # all: every transition earns the style term (the paper); success: only those with f > 0
 
     def validate(self) -> None:
         super().validate()
         if self.lambda2_schedule not in LAMBDA2_SCHEDULES:
             raise ValueError(f"lambda2_schedule must be one of {LAMBDA2_SCHEDULES}, got {self.lambda2_schedule!r}")
+        if self.style_on not in STYLE_ON:
+            raise ValueError(f"style_on must be one of {STYLE_ON}, got {self.style_on!r}")
         if self.d_lr <= 0 or self.gp_weight < 0 or self.lambda2_horizon_steps < 0:
             raise ValueError("d_lr must be > 0, gp_weight and lambda2_horizon_steps >= 0")
 
@@ -177,7 +181,7 @@ class URSfO:
     def shaped_reward(self, batch: Batch) -> tuple[np.ndarray, np.ndarray]:
         """(r_tot, style term) of a minibatch with the current discriminator."""
         style = style_reward(score(self.disc, batch.obs, batch.next_obs))
-        return shaped_reward(batch.reward, style, self.cfg.lambda1, self.lambda2()), style
+        return shaped_reward(batch.reward, style, self.cfg.lambda1, self.lambda2(), self.cfg.style_on), style
 
     def update(self, batch: Batch, expert_obs: np.ndarray, expert_next: np.ndarray) -> dict[str, float]:
         """One discriminator step (expert pairs vs the batch's agent pairs), then one
