@@ -12,7 +12,7 @@ the first N bags of 20 recorded expert episodes at 64 px in the run's mode (reco
 missing); the learners never read a pick result. Each (variant, seed) is its own process and folder
 (runs/obs_curves/<variant>/seed<k>/), resumable; the result names the CPU, the run's wall
 time (and its evaluations' part of it), how many runs shared the machine and their torch
-threads. Writes experiments/results/obs_curves.{json,md}.
+threads. Writes experiments/results/obs_curves.{json,md,png}.
 
     .venv/bin/python experiments/obs_curves.py --variants bco_cpu dql_cpu --seeds 0 1 2 --jobs 2
     .venv/bin/python experiments/obs_curves.py --variants dql_cpu --jobs 1 --threads 2  # alone: the timed table
@@ -30,7 +30,7 @@ from pickcell_core.learning.device import cpu_model
 from pickcell_core.learning.presets import preset
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from rl_curves import OBS_SIZE_PX, ensure_expert_obs, jobs_parser, mean_se, parse_jobs, run_jobs
+from rl_curves import OBS_SIZE_PX, WIDTH, ensure_expert_obs, jobs_parser, mean_se, parse_jobs, plot, run_jobs
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "experiments" / "results"
@@ -189,7 +189,7 @@ def first_reaching(curve: list, level: int) -> int | None:
 
 
 def report() -> None:
-    """Write results/obs_curves.{json,md}: per variant, parcels per scene on the unseen
+    """Write results/obs_curves.{json,md,png}: per variant, parcels per scene on the unseen
     scenes at each checkpoint (mean over scenes per seed, then mean ± s.e. over seeds)."""
     committed = RESULTS / "obs_curves.json"
     runs: dict[str, dict[str, dict]] = json.loads(committed.read_text()) if committed.exists() else {}
@@ -230,6 +230,8 @@ def report() -> None:
     )
     (RESULTS / "obs_curves.md").write_text("\n".join([note, "", *rows]) + "\n")
     committed.write_text(json.dumps(runs, indent=1))
+    title = f"side (and side+top), {FAILURE}, {OBS_SIZE_PX} px, width {WIDTH}: greedy every {EVAL_EVERY} steps"
+    plot(runs, list(VARIANTS), RESULTS / "obs_curves.png", title, lambda r: str(STEPS) in r.get("checkpoints", {}))
 
 
 def main() -> None:

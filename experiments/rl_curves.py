@@ -191,12 +191,15 @@ def report(seeds: list[int]) -> None:
     )
     (RESULTS / "rl_curves.md").write_text("\n".join([note, "", *rows]) + "\n")
     (RESULTS / "rl_curves.json").write_text(json.dumps({"runs": runs, "random": baselines}, indent=1))
-    plot(runs, baselines["discard"], RESULTS / "rl_curves.png")
+    level = statistics.mean(r["picked_per_scene"] for r in baselines["discard"].values())
+    plot(runs, list(VARIANTS), RESULTS / "rl_curves.png", f"side, discard, {OBS_SIZE_PX} px, width {WIDTH}", lambda r: "final" in r, level)
 
 
-def plot(runs: dict, random: dict, path: Path) -> None:
-    """Each variant's curve on the fixed scene: per seed (thin) and the mean of its finished
-    runs (thick)."""
+def plot(
+    runs: dict, variants: list[str], path: Path, title: str, finished: Callable[[dict], bool], random_level: float | None = None
+) -> None:
+    """Each variant's curve on the fixed scene: per seed (thin) and the mean of its
+    ``finished`` runs (thick); random pixels' level, if given (dashed)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -204,20 +207,20 @@ def plot(runs: dict, random: dict, path: Path) -> None:
 
     fig, ax = plt.subplots(figsize=(8, 4.5))
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    for colour, name in zip(colours, [v for v in VARIANTS if v in runs], strict=False):
+    for colour, name in zip(colours, [v for v in variants if v in runs], strict=False):
         for r in runs[name].values():  # every run, finished or not (thin)
             ax.plot([p[0] for p in r["curve"]], [p[1] for p in r["curve"]], color=colour, linewidth=0.5, alpha=0.4)
-        curves = [r["curve"] for r in runs[name].values() if "final" in r]  # the mean: finished runs only
+        curves = [r["curve"] for r in runs[name].values() if finished(r)]  # the mean: finished runs only
         common = min(len(c) for c in curves) if curves else 0
         if common:
             mean = [statistics.mean(c[i][1] for c in curves) for i in range(common)]
             ax.plot([p[0] for p in curves[0][:common]], mean, color=colour, linewidth=2, label=f"{name} ({len(curves)} seeds)")
-    level = statistics.mean(r["picked_per_scene"] for r in random.values())
-    ax.axhline(level, color="grey", linestyle="--", label="random pixels (discard)")
+    if random_level is not None:
+        ax.axhline(random_level, color="grey", linestyle="--", label="random pixels (discard)")
     ax.set_xlabel("environment steps")
     ax.set_ylabel("parcels picked on the fixed unseen scene (of 42)")
     ax.set_ylim(0, 42)
-    ax.set_title(f"side, discard, {OBS_SIZE_PX} px, width {WIDTH}")
+    ax.set_title(title)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
     fig.tight_layout()
