@@ -116,7 +116,11 @@ def test_expert_episode_through_the_graph_matches_in_process_and_is_recorded(gra
     store = pickcell_typestore([ROOT / "msgs_schema" / "pickcell_interfaces" / "msg"])
     frames = [m for t, _, m in read_messages(bag, store) if t == f"{NS}/camera/color/image_raw"]
     picks = [m for t, _, m in read_messages(bag, store) if t == f"{NS}/pick_result"]
-    assert len(picks) == 42 and len(frames) == len(picks) + 1
+    # every pick's frame, then the last; a frame the expert did not act on before the next came is one it
+    # asked for again (actor.py: the episode's first frame beat its start event), never more than a few
+    stamps, chosen = [key(f.header.stamp) for f in frames], [key(p.frame_stamp) for p in picks]
+    assert len(picks) == 42 and set(chosen) <= set(stamps) and stamps[-1] not in chosen and len(set(stamps)) == len(stamps)
+    assert [s for s in stamps if s in chosen] == chosen and len(stamps) - len(chosen) - 1 <= 2
     assert frames[0].encoding == "rgb8" and (frames[0].height, frames[0].width) == (160, 160)
 
     from mcap.reader import make_reader  # an independent reader
@@ -124,7 +128,11 @@ def test_expert_episode_through_the_graph_matches_in_process_and_is_recorded(gra
 
     with next(bag.glob("*.mcap")).open("rb") as f:
         topics = [channel.topic for _, channel, _, _ in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages()]
-    assert topics.count(f"{NS}/camera/color/image_raw") == 43 and topics.count(f"{NS}/pick_result") == 42
+    assert topics.count(f"{NS}/camera/color/image_raw") == len(frames) and topics.count(f"{NS}/pick_result") == 42
+
+
+def key(stamp: Time) -> tuple[int, int]:
+    return stamp.sec, stamp.nanosec
 
 
 def latest_frame_stamp(probe, depth_topic: str = f"{NS}/{DEPTH_TOPIC}") -> Time:
