@@ -116,11 +116,7 @@ def test_expert_episode_through_the_graph_matches_in_process_and_is_recorded(gra
     store = pickcell_typestore([ROOT / "msgs_schema" / "pickcell_interfaces" / "msg"])
     frames = [m for t, _, m in read_messages(bag, store) if t == f"{NS}/camera/color/image_raw"]
     picks = [m for t, _, m in read_messages(bag, store) if t == f"{NS}/pick_result"]
-    # every pick's frame, then the last; a frame the expert did not act on before the next came is one it
-    # asked for again (actor.py: the episode's first frame beat its start event), never more than a few
-    stamps, chosen = [key(f.header.stamp) for f in frames], [key(p.frame_stamp) for p in picks]
-    assert len(picks) == 42 and set(chosen) <= set(stamps) and stamps[-1] not in chosen and len(set(stamps)) == len(stamps)
-    assert [s for s in stamps if s in chosen] == chosen and len(stamps) - len(chosen) - 1 <= 2
+    assert_episode_frames(frames, picks)
     assert frames[0].encoding == "rgb8" and (frames[0].height, frames[0].width) == (160, 160)
 
     from mcap.reader import make_reader  # an independent reader
@@ -133,6 +129,16 @@ def test_expert_episode_through_the_graph_matches_in_process_and_is_recorded(gra
 
 def key(stamp: Time) -> tuple[int, int]:
     return stamp.sec, stamp.nanosec
+
+
+def assert_episode_frames(frames: list, picks: list) -> None:
+    """A bag's frames of a 42-pick episode: every pick's frame in order, then the last. A frame
+    before the first pick's is one the expert asked for again while it could not act yet
+    (actor.py: once a second, e.g. when the episode's first frame beat its start event)."""
+    stamps, chosen = [key(f.header.stamp) for f in frames], [key(p.frame_stamp) for p in picks]
+    assert len(picks) == 42 and set(chosen) <= set(stamps) and len(set(stamps)) == len(stamps)
+    first = stamps.index(chosen[0])
+    assert stamps[first:-1] == chosen and stamps[-1] not in chosen
 
 
 def latest_frame_stamp(probe, depth_topic: str = f"{NS}/{DEPTH_TOPIC}") -> Time:
@@ -454,8 +460,9 @@ def test_record_expert_writes_one_complete_bag_per_episode(tmp_path):
     assert [b.name for b in bags] == ["episode_0001_seed_30", "episode_0002_seed_31"]
     for seed, bag in zip((30, 31), bags, strict=True):
         messages = list(read_messages(bag, store))
-        topics = [t for t, _, _ in messages]
-        assert topics.count(f"{NS}/pick_result") == 42 and topics.count(f"{NS}/camera/color/image_raw") == 43
+        assert_episode_frames(
+            [m for t, _, m in messages if t == f"{NS}/camera/color/image_raw"], [m for t, _, m in messages if t == f"{NS}/pick_result"]
+        )
         assert is_complete(bag)
         frame = next(m for t, _, m in messages if t == f"{NS}/camera/color/image_raw")
         info = next(m for t, _, m in messages if t == f"{NS}/camera/color/camera_info")
