@@ -30,7 +30,7 @@ from pickcell_core.learning.policy import random_pixel
 from pickcell_core.learning.presets import preset
 from pickcell_core.learning.qmap import to_input
 from pickcell_core.learning.style import style_reward
-from pickcell_core.learning.ursfo import Discriminator, URSfOConfig, gradient_penalty, lsgan_loss, score
+from pickcell_core.learning.ursfo import Discriminator, URSfOConfig, discriminator_step, score
 from pickcell_core.sim.cell import PickingCell
 from pickcell_core.sim.primitives import Outcome
 
@@ -62,12 +62,8 @@ def train_discriminator(expert: tuple[np.ndarray, np.ndarray], agent: dict, upda
     optim = torch.optim.Adam(disc.parameters(), lr=cfg.d_lr)
     for _ in range(updates):
         ie, ia = rng.integers(0, len(expert[0]), BATCH), rng.integers(0, len(agent["obs"]), BATCH)
-        ex, ex_next = to_input(torch.as_tensor(expert[0][ie])), to_input(torch.as_tensor(expert[1][ie]))
-        d_agent = disc(to_input(torch.as_tensor(agent["obs"][ia])), to_input(torch.as_tensor(agent["next"][ia])))
-        loss = lsgan_loss(disc(ex, ex_next), d_agent) + cfg.gp_weight * gradient_penalty(disc, ex, ex_next)
-        optim.zero_grad(set_to_none=True)
-        loss.backward()
-        optim.step()
+        x = lambda frames: to_input(torch.as_tensor(frames))  # noqa: E731
+        discriminator_step(disc, optim, cfg.gp_weight, (x(expert[0][ie]), x(expert[1][ie])), (x(agent["obs"][ia]), x(agent["next"][ia])))
     return disc.eval()
 
 

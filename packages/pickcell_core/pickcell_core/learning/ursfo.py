@@ -121,6 +121,19 @@ def gradient_penalty(d: Discriminator, x: torch.Tensor, next_x: torch.Tensor) ->
     return 0.5 * torch.cat([g.flatten(1) for g in grads], dim=1).pow(2).sum(1).mean()
 
 
+def discriminator_step(disc: Discriminator, optim: torch.optim.Optimizer, gp_weight: float, expert: tuple, agent: tuple) -> tuple:
+    """One step of L_D on (s, s') float pairs of the expert and the agent; (L_D, its LSGAN and
+    penalty terms, D on the expert pairs, D on the agent's)."""
+    d_expert, d_agent = disc(*expert), disc(*agent)
+    gan = lsgan_loss(d_expert, d_agent)
+    gp = gradient_penalty(disc, *expert)
+    d_loss = gan + gp_weight * gp
+    optim.zero_grad(set_to_none=True)
+    d_loss.backward()
+    optim.step()
+    return d_loss, gan, gp, d_expert, d_agent
+
+
 class URSfO:
     """The URSfO learner: a DQL learner and a discriminator trained side by side."""
 
@@ -186,14 +199,13 @@ class URSfO:
     def update(self, batch: Batch, expert_obs: np.ndarray, expert_next: np.ndarray) -> dict[str, float]:
         """One discriminator step (expert pairs vs the batch's agent pairs), then one
         DQL step on the batch with r_tot from the updated discriminator."""
-        ex, ex_next = self._x(expert_obs), self._x(expert_next)
-        d_expert, d_agent = self.disc(ex, ex_next), self.disc(self._x(batch.obs), self._x(batch.next_obs))
-        gan = lsgan_loss(d_expert, d_agent)
-        gp = gradient_penalty(self.disc, ex, ex_next)
-        d_loss = gan + self.cfg.gp_weight * gp
-        self.d_optim.zero_grad(set_to_none=True)
-        d_loss.backward()
-        self.d_optim.step()
+        d_loss, gan, gp, d_expert, d_agent = discriminator_step(
+            self.disc,
+            self.d_optim,
+            self.cfg.gp_weight,
+            (self._x(expert_obs), self._x(expert_next)),
+            (self._x(batch.obs), self._x(batch.next_obs)),
+        )
 
         reward, style = self.shaped_reward(batch)
         metrics = self.dqn.update(batch, reward)
